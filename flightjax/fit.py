@@ -162,6 +162,8 @@ class Problem(NamedTuple):
     - `n_local`: nuisance parameters per segment (output error: the segment's initial
       state offsets; 0 for equation error); `n_segments`.
     - `segment_residuals(theta, local, segment)`: residuals of one segment (output error).
+    - `sharding`: None, or ``(mesh, partition_spec)`` of the data when :func:`fit` splits
+      them over several devices.
     """
 
     space: ParameterSpace
@@ -172,6 +174,7 @@ class Problem(NamedTuple):
     n_local: int = 0
     n_segments: int = 0
     segment_residuals: Callable | None = None
+    sharding: Any = None
 
     def initial_locals(self):
         """Zero nuisance parameters, ``(n_segments, n_local)``."""
@@ -335,6 +338,7 @@ def _normal_equations(problem: Problem, theta, local, arrays):
     **Returns** ``(r, Hgg (p, p), gg (p,), Hgl (S, p, k), Hll (S, k, k), gl (S, k))``.
     """
     space = problem.space
+    local, arrays = _constrain(problem.sharding, local, arrays)
     prior_r = space.prior_residuals(theta)
     prior_J = jax.jacfwd(space.prior_residuals)(theta)
     if problem.n_local == 0:
@@ -451,12 +455,61 @@ def _restored(resume: dict, **templates) -> dict:
     return {k: restore_like(t, trees[k], k) for k, t in templates.items()}
 
 
+def _sharded(problem: Problem, devices) -> Problem:
+    """`problem` with its data split over `devices` inside every compiled call.
+
+    Output error: the residual functions constrain the per-segment data and nuisance
+    parameters to a ``"batch"`` mesh along the segment axis with
+    :func:`jax.lax.with_sharding_constraint`; XLA's partitioner then runs each device's
+    segments where they lie and sums the normal equations across devices (uneven splits
+    are padded by the partitioner). Equation error, or one device: unchanged. (Splitting
+    equation error's samples the same way, the partitioner gathers them back before the
+    Jacobian product: no gain, so it is not done.)
+    """
+    from jax.sharding import NamedSharding
+    from jax.sharding import PartitionSpec as P
+
+    from .parallel import batch_mesh
+
+    mesh = batch_mesh(devices)
+    if mesh.devices.size == 1 or not problem.n_local:
+        return problem
+    spec = P("batch")
+    inner = problem.residuals
+
+    def residuals(theta, local, arr):
+        return inner(theta, *_constrain((mesh, spec), local, arr))
+
+    arrays = jax.tree.map(lambda x: jax.device_put(x, NamedSharding(mesh, P())),
+                          problem.arrays)
+    return problem._replace(residuals=residuals, arrays=arrays, sharding=(mesh, spec))
+
+
+def _constrain(sharding, local, arrays):
+    """Apply :func:`_sharded`'s constraint (``(mesh, spec)``) to the nuisance parameters
+    and the data."""
+    from jax.sharding import NamedSharding
+    from jax.sharding import PartitionSpec as P
+
+    if sharding is None:
+        return local, arrays
+    mesh, spec = sharding
+
+    def constrain(x, spec):
+        if jnp.ndim(x) < len(spec) or jnp.shape(x)[len(spec) - 1] == 0:
+            return x
+        return jax.lax.with_sharding_constraint(x, NamedSharding(mesh, spec))
+
+    return constrain(local, P("batch")), jax.tree.map(lambda x: constrain(x, spec), arrays)
+
+
 def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
         method: str = "output_error", optimizer: str | Any = "lm", steps: int | None = None,
         dt: float | None = None, segment_seconds: float = 2.0, weights: dict | None = None,
         tol: float = 1e-10, identifiability_threshold: float = 0.3,
         callback: Callable | None = None, chunk: int = 5, theta0=None,
-        checkpoint: Callable | None = None, resume: dict | None = None) -> FitResult:
+        checkpoint: Callable | None = None, resume: dict | None = None,
+        devices=None) -> FitResult:
     """Fit coefficients of `aircraft` to flight data.
 
     **Arguments:**
@@ -483,6 +536,12 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
     - `resume`: such a state (its trees as lists of leaves, as
       :meth:`~flightjax.checkpoint.FitCheckpointer.load` returns it) to continue from; the
       continued fit gives bit for bit the result of an uninterrupted one.
+    - `devices`: None (all of :func:`jax.devices`), an int (the first that many) or a
+      sequence of devices. With more than one, an output-error fit splits its segments
+      over them inside the compiled solver: each segment's rollout, Jacobian and normal
+      equations are computed where its data lie, and only the ``(p, p)`` sums travel.
+      Same result as one device to rounding. (Equation error, one derivative evaluation
+      per sample, runs on one device.)
 
     **Returns:** a :class:`FitResult`. A diverging fit (non-finite loss) stops and keeps
     the best parameters so far; parameters not identifiable from the data raise an
@@ -490,6 +549,7 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
     """
     problem = make_problem(aircraft, data, fit, method=method, dt=dt,
                            segment_seconds=segment_seconds, weights=weights)
+    problem = _sharded(problem, devices)
     space = problem.space
     theta = space.initial() if theta0 is None else jnp.asarray(theta0)
     local = problem.initial_locals()
