@@ -247,6 +247,51 @@ def _total(x):
     return out
 
 
+@jax.custom_vjp
+def _twist_to_air(K, w):
+    """``u_j[s] = sum_k K[j, k, s] w[k]``: ``(3, 6, n_s) x (6, *L) -> 3 x (n_s, *L)``, one
+    matrix product over the batch."""
+    u = jnp.einsum("jks,k...->js...", K, w)
+    return u[0], u[1], u[2]
+
+
+def _twist_to_air_fwd(K, w):
+    return _twist_to_air(K, w), (K, w)
+
+
+def _twist_to_air_bwd(res, u_bar):
+    # Both products keep the lanes as the minor axis of every operand. (JAX's own transpose
+    # of the einsum asks for the lanes-major transpose of u_bar, which XLA:CPU then computes
+    # with the lanes as the major axis of the loop: several times slower.)
+    K, w = res
+    u_bar = jnp.stack(u_bar)
+    return (jnp.einsum("js...,k...->jks", u_bar, w), jnp.einsum("jks,js...->k...", K, u_bar))
+
+
+_twist_to_air.defvjp(_twist_to_air_fwd, _twist_to_air_bwd)
+
+
+@jax.custom_vjp
+def _air_to_loads(K, F):
+    """``G_k = sum_{j, s} K[j, k, s] F[j, s]``: ``(3, 6, n_s) x (3, n_s, *L) -> 6 x (*L)``,
+    one matrix product over the batch."""
+    G = jnp.einsum("jks,js...->k...", K, F)
+    return tuple(G[k] for k in range(6))
+
+
+def _air_to_loads_fwd(K, F):
+    return _air_to_loads(K, F), (K, F)
+
+
+def _air_to_loads_bwd(res, G_bar):
+    K, F = res
+    G_bar = jnp.stack(G_bar)
+    return jnp.einsum("js...,k...->jks", F, G_bar), jnp.einsum("jks,k...->js...", K, G_bar)
+
+
+_air_to_loads.defvjp(_air_to_loads_fwd, _air_to_loads_bwd)
+
+
 def _surface_loads(s: _Surfaces, fr: Frames, v_air, omega, rho, one):
     """Force and torque sums (3-tuples of ``L``-shaped arrays) of all surfaces.
 
@@ -264,7 +309,7 @@ def _surface_loads(s: _Surfaces, fr: Frames, v_air, omega, rho, one):
     if shared:
         K = jnp.concatenate([e.reshape(e.shape[:3]), m.reshape(m.shape[:3])], axis=1)
         w = jnp.stack([*v_air, -omega[0], -omega[1], -omega[2]])       # (6, *L)
-        u = jnp.einsum("jks,k...->js...", K, w)                         # (3, n_s, *L)
+        u = _twist_to_air(K, w)                                         # 3 x (n_s, *L)
     else:
         u = _keep(jnp.stack([
             e[j][0] * v_air[0] + e[j][1] * v_air[1] + e[j][2] * v_air[2]
@@ -296,12 +341,11 @@ def _surface_loads(s: _Surfaces, fr: Frames, v_air, omega, rho, one):
     qn = s.half_c0 * rho * n
     F = jnp.stack([qn * ux, qn * uy, qn * (s.cz * f * uz + s.cz0 * n)])  # (3, n_s, *L)
     if shared:
-        G = jnp.einsum("jks,js...->k...", K, F)
+        G = _air_to_loads(K, F)
     else:
         F = _keep(F, one)
-        G = jnp.stack([_total(sum(M[j][i] * F[j] for j in range(3)))
-                       for M in (e, m) for i in range(3)])
-    G = _keep(G.reshape((6,) + lanes), one)
+        G = [_total(sum(M[j][i] * F[j] for j in range(3))) for M in (e, m) for i in range(3)]
+    G = [_keep(jnp.reshape(g, lanes), one) for g in G]
     return (G[0], G[1], G[2]), (G[3], G[4], G[5])
 
 
@@ -342,6 +386,9 @@ def derivative(prep: Prepared, y: State, controls, wind_w, fr: Frames | None) ->
     and nothing is recomputed downstream.
     """
     one = prep.one
+    # the stage input, materialised: under reverse mode it is a saved residual read back
+    # with a dynamic slice, which must not be fused into (and scalarise) the kernel's loops
+    y = jax.tree.map(lambda x: _keep(x, one), y)
     R = _quat_matrix(y.q_wb)
     dv = tuple(wind_w[i] - y.v_w[i] for i in range(3))
     RT = tuple(tuple(R[j][i] for j in range(3)) for i in range(3))

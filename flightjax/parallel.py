@@ -176,6 +176,34 @@ def _wind_3d(wind_w, B: int, n_steps: int, dtype):
 # --------------------------------------------------------------------------- the rollout
 
 
+def _rk4_loop(f, y, dt):
+    """:func:`flightjax.integrator.rk4_step` with the four stages as one ``lax.scan``, so
+    the derivative is traced and compiled once instead of four times (a quarter of the
+    program, and of its compile time). Stage input ``y + a_i k_(i-1)`` with
+    ``a = (0, dt/2, dt/2, dt)``, sum ``((k1 + 2 k2) + 2 k3) + k4``: the same floating-point
+    operations in the same order as ``rk4_step``.
+
+    The stage coefficients are computed from the loop counter rather than sliced from an
+    array: a dynamic slice fused into the kernel's loops (forward or backward) keeps XLA
+    from vectorising them. Under reverse mode each stage is rematerialised
+    (``jax.checkpoint``): the backward pass keeps the stage inputs, not every intermediate
+    of the kernel."""
+    zero = jax.tree.map(jnp.zeros_like, y)
+    dtype = jnp.result_type(y.v_w)
+    half = jnp.asarray(0.5, dtype) * dt
+    f = jax.checkpoint(f, prevent_cse=False)
+
+    def stage(carry, _):
+        i, k_prev, acc = carry
+        ai = jnp.where(i == 0, jnp.zeros((), dtype), jnp.where(i == 3, dt, half))
+        wi = jnp.where((i == 0) | (i == 3), jnp.ones((), dtype), jnp.asarray(2.0, dtype))
+        k = f(jax.tree.map(lambda yi, ki: yi + ai * ki, y, k_prev))
+        return (i + 1, k, jax.tree.map(lambda s, ki: s + wi * ki, acc, k)), None
+
+    (_, _, acc), _ = jax.lax.scan(stage, (jnp.int32(0), zero, zero), None, length=4)
+    return jax.tree.map(lambda yi, si: yi + dt * (si / 6), y, acc)
+
+
 def _rollout_lanes(aircraft, batched_ac, y0, dt, ctrl, wind, one, *, n_lanes, n_steps,
                    save_every, checkpoint_every):
     """One chunk: lanes-last initial state `y0` (leaves ``(k, *L)``) -> trajectory
@@ -196,17 +224,27 @@ def _rollout_lanes(aircraft, batched_ac, y0, dt, ctrl, wind, one, *, n_lanes, n_
                     else bk.frames(prep, jnp.stack([at(x, 0) for x in ctrl[1:5]])))
 
     def step(y, k):
-        c = [at(x, k) for x in ctrl]
+        # this step's controls and wind, materialised: a dynamic slice fused into the
+        # kernel's loops would keep them from being vectorised
+        c = [at(x, k) if x.shape[1] == 1 else bk._keep(at(x, k), one) for x in ctrl]
         fr = bk.frames(prep, jnp.stack(c[1:5])) if surf_series else fixed_frames
-        w = wind_at(k)
+        w = wind_at(k) if wind.shape[1] == 1 else bk._keep(wind_at(k), one)
 
         def f(y):
             return bk.derivative(prep, y, (c[0], c[5], c[6]), w, fr)
 
-        return bk.renormalize(rk4_step(f, y, dt))
+        if not n_lanes:
+            # one aircraft (its surfaces are the only lanes): the unrolled stages run
+            # faster than a loop over them (measured: docs/performance.md)
+            return bk.renormalize(rk4_step(f, y, dt))
+        return bk.renormalize(_rk4_loop(f, y, dt))
 
     def record(y, k0):
-        y, _ = jax.lax.scan(lambda y, k: (step(y, k), None), y, k0 + jnp.arange(save_every))
+        if save_every == 1:
+            y = step(y, k0)
+        else:
+            y, _ = jax.lax.scan(lambda y, k: (step(y, k), None), y,
+                                k0 + jnp.arange(save_every))
         return y, y
 
     n_rec = n_steps // save_every
@@ -216,7 +254,7 @@ def _rollout_lanes(aircraft, batched_ac, y0, dt, ctrl, wind, one, *, n_lanes, n_
         return jax.lax.scan(record, y, (g * per_group + jnp.arange(per_group)) * save_every)
 
     if checkpoint_every is not None:
-        group = jax.checkpoint(group)
+        group = jax.checkpoint(group, prevent_cse=False)
     _, traj = jax.lax.scan(group, y0, jnp.arange(n_rec // per_group))
     traj = jax.tree.map(lambda a: a.reshape((n_rec,) + a.shape[2:]), traj)
     return jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), y0, traj)
@@ -264,7 +302,7 @@ def _compiled(mesh_devices, n_lanes, n_chunks, chunk, batched_ac, ctrl_batched, 
     b = P("batch")
     specs = (b if batched_ac else P(), b, P(),
              tuple(b if cb else P() for cb in ctrl_batched), b if wind_batched else P(), P())
-    fn = jax.shard_map(per_device, mesh=mesh, in_specs=specs, out_specs=b)
+    fn = jax.shard_map(per_device, mesh=mesh, in_specs=specs, out_specs=b, check_vma=False)
     return jax.jit(fn), mesh, specs
 
 

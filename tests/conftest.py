@@ -1,14 +1,23 @@
 """Test configuration: the physics is tested in float64 (float32 is the library default)."""
 
 import os
+import shutil
+import tempfile
 
 import jax
 
-# The CLI turns on JAX's persistent compilation cache by default (~/.cache/flightjax);
-# tests must neither read a warm cache left by earlier runs (their timings and behaviour
-# would depend on the machine's history) nor fill the user's. Subprocesses inherit this;
-# the cache's own tests clear it and pass an explicit --cache-dir.
-os.environ["FLIGHTJAX_NO_CACHE"] = "1"
+# JAX's persistent compilation cache, in a fresh directory that lives for this test session
+# only: tests never read a cache left by earlier runs (their timings and behaviour would
+# depend on the machine's history) nor fill the user's (~/.cache/flightjax), but a program
+# compiled once in this run (the same trim or rollout in the CLI, the notebooks and the
+# scripts the tests start as subprocesses) is loaded, not recompiled, the next time. The
+# determinism test takes its fresh interpreters off the cache (it checks compilation too);
+# the cache's own test passes its own --cache-dir.
+SESSION_CACHE = tempfile.mkdtemp(prefix="flightjax-test-cache-")
+os.environ.pop("FLIGHTJAX_NO_CACHE", None)
+os.environ["FLIGHTJAX_CACHE_DIR"] = SESSION_CACHE       # the CLI (`flightjax ...`)
+os.environ["JAX_COMPILATION_CACHE_DIR"] = SESSION_CACHE  # library code in subprocesses
+jax.config.update("jax_compilation_cache_dir", SESSION_CACHE)
 
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_platforms", "cpu")
@@ -22,3 +31,7 @@ def pytest_terminal_summary(terminalreporter):
         terminalreporter.section("reliability counts")
         for name, n in sorted(RELIABILITY_COUNTS.items()):
             terminalreporter.write_line(f"{name}: {n}")
+
+
+def pytest_sessionfinish(session, exitstatus):
+    shutil.rmtree(SESSION_CACHE, ignore_errors=True)

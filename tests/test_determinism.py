@@ -38,7 +38,8 @@ def _runs(tmp_path, groups):
     interpreter; returns their JSON outputs, grouped."""
     procs = []
     for name, x64, trim, n in groups:
-        env = dict(os.environ, JAX_PLATFORMS="cpu")
+        env = dict(os.environ, JAX_PLATFORMS="cpu", FLIGHTJAX_NO_CACHE="1")
+        env.pop("JAX_COMPILATION_CACHE_DIR", None)   # compile afresh: that is checked too
         env.pop("JAX_ENABLE_X64", None)
         if x64:
             env["JAX_ENABLE_X64"] = "1"

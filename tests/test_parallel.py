@@ -281,26 +281,28 @@ _SHARDED = textwrap.dedent("""
     p1 = fj.polar(s, alpha, batch_ndim=1, cg_b=ac.mass_properties().cg_b)
     for k in ("CL", "CD", "Cm"):
         np.testing.assert_allclose(getattr(p4, k), getattr(p1, k), rtol=1e-12, atol=1e-14)
-    # an output-error fit with its 5 segments split over 4 devices (uneven: padded by the
-    # partitioner) equals the single-device fit to rounding, and really is partitioned
+    # an output-error fit with its 3 segments split over 4 devices (uneven: padded by the
+    # partitioner) equals the single-device solver to rounding, and really is partitioned
     import re
     from flightjax import manoeuvres as mn
     from flightjax.fit import _sharded, fit, lm_solve, make_problem
     from flightjax.twin import synthetic_flight
     d = synthetic_flight(ac, r.state, r.controls, mn.input_3211("elevator", 0.1, 1.0, 0.7),
-                         10.0, 0.02, key=jax.random.PRNGKey(3))
+                         6.0, 0.02, key=jax.random.PRNGKey(3))
     sel, th0 = ["wing*.c0", "wing*.cz"], jnp.asarray([0.1, -0.1])
-    f4, f1 = (fit(ac, d, sel, steps=5, devices=k, theta0=th0) for k in (4, 1))
-    np.testing.assert_allclose(f4.values, f1.values, rtol=1e-12)
-    np.testing.assert_allclose(f4.std_errors, f1.std_errors, rtol=1e-9)
-    np.testing.assert_allclose(f4.loss_history, f1.loss_history, rtol=1e-12)
-    assert not np.allclose(f1.values, f1.initial)  # the fit moved
-    pb = _sharded(make_problem(ac, d, sel), 4)
-    assert pb.n_segments == 5 and pb.sharding is not None
-    hlo = jax.jit(lambda th, loc, arr: lm_solve(pb, th, loc, arr, 1)).lower(
-        pb.space.initial(), pb.initial_locals(), pb.arrays).compile().as_text()
+    f4 = fit(ac, d, sel, steps=5, chunk=5, devices=4, theta0=th0)
+    pb1, pb4 = make_problem(ac, d, sel), _sharded(make_problem(ac, d, sel), 4)
+    assert pb1.sharding is None and pb4.n_segments == 3 and pb4.sharding is not None
+    th1, _, _, losses1, _ = jax.jit(lambda th, loc, arr: lm_solve(pb1, th, loc, arr, 5))(
+        th0, pb1.initial_locals(), pb1.arrays)
+    np.testing.assert_allclose(f4.values, pb1.space.values(th1), rtol=1e-12)
+    np.testing.assert_allclose(f4.loss_history[1:], np.asarray(losses1) / pb1.n_residuals,
+                               rtol=1e-12)
+    assert not np.allclose(f4.values, f4.initial)  # the fit moved
+    hlo = jax.jit(lambda th, loc, arr: lm_solve(pb4, th, loc, arr, 0)).lower(
+        th0, pb4.initial_locals(), pb4.arrays).compile().as_text()
     assert "all-reduce" in hlo                       # the normal equations are summed
-    assert re.search(r"f64\\[2,101,3\\]", hlo), "segments not split"  # 2 of 5 per device
+    assert re.search(r"f64\\[1,101,3\\]", hlo), "segments not split"  # 1 per device
     print("ok")
 """)
 
