@@ -1,0 +1,665 @@
+"""flightjax speed and scale, measured side by side in one run.
+
+    python benchmarks/run.py                 # ~5 min on 2 cores; writes docs/performance.md
+    python benchmarks/run.py --quick         # ~1.5 min, smaller sizes (a smoke run)
+
+Every section runs in its own fresh interpreter (so that the device count can differ and
+the peak memory of one does not spill into the next); the parent collects the JSON each
+prints and writes the table, the plot (docs/performance.png) and the targets of issue 7.
+
+Measured, all float32 on the bundled C172-like config trimmed at 55 m/s, 1000 m, dt = 1/120 s:
+
+- forward rollouts with :func:`flightjax.simulate_batch` (the lanes-last kernel) at batch
+  1 ... 16384, and the reference path ``jax.vmap(flightjax.simulate)`` next to it;
+- JSBSim ``c172x`` (output off, same dt) stepped alone and 16 instances round-robin;
+- the gradient of an output-error loss over a 1024-step rollout (time ratio to the forward
+  pass; XLA's temporary-buffer size of the compiled gradient against the horizon, with and
+  without segment-wise rematerialisation);
+- a stall sweep (surface evaluations per second);
+- XLA's FLOP count per aircraft-step and the fraction of the machine's peak it reaches;
+- one device against two XLA host devices at batch 8192;
+- the CLI's compile time, first run against a second run with the compilation cache.
+
+Times are the best of several repeats (the machines are noisy); compile times are the sums
+of JAX's own compile-duration events (trace + lowering + XLA compile).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import pathlib
+import platform
+import re
+import subprocess
+import sys
+import tempfile
+import time
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+CONFIG = ROOT / "configs" / "c172.toml"
+DT = 1 / 120
+
+# --------------------------------------------------------------------------- worker side
+
+
+def _compile_timer():
+    """A listener summing JAX's compile-duration events; returns a callable reading it."""
+    import jax
+
+    total = {"s": 0.0}
+    names = ("/jax/core/compile/jaxpr_trace_duration",
+             "/jax/core/compile/jaxpr_to_mlir_module_duration",
+             "/jax/core/compile/backend_compile_duration")
+
+    def listen(event, duration, **_):
+        if event in names:
+            total["s"] += duration
+
+    jax.monitoring.register_event_duration_secs_listener(listen)
+
+    def read_and_reset():
+        s = total["s"]
+        total["s"] = 0.0
+        return s
+
+    return read_and_reset
+
+
+def _best(fn, min_total=1.0, min_reps=3, max_reps=20):
+    """Best wall time of repeated calls of `fn` (already compiled), in seconds."""
+    times = []
+    t_all = time.perf_counter()
+    while len(times) < min_reps or (time.perf_counter() - t_all < min_total
+                                    and len(times) < max_reps):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return min(times)
+
+
+def _setup(batch):
+    import equinox as eqx
+    import jax
+    import jax.numpy as jnp
+
+    import flightjax as fj
+
+    ac = fj.load_aircraft(CONFIG).aircraft
+    tr = fj.trim(ac, 55.0, 1000.0)
+    s0 = jax.tree.map(lambda x: jnp.broadcast_to(x, (batch,) + x.shape), tr.state)
+    # spread the batch a little (different sink rates), so no two lanes are identical
+    dz = jnp.linspace(-1.0, 1.0, batch, dtype=s0.v_w.dtype)
+    s0 = eqx.tree_at(lambda s: s.v_w, s0, s0.v_w.at[:, 2].add(dz))
+    return ac, tr, s0
+
+
+def work_forward(batches, aircraft_steps, reference_max_batch):
+    """Throughput of simulate_batch and vmap(simulate) over batch sizes."""
+    import jax
+
+    import flightjax as fj
+
+    read_compile = _compile_timer()
+    rows = []
+    for B in batches:
+        n_steps = max(120, min(6000, int(aircraft_steps / B) // 10 * 10))
+        ac, tr, s0 = _setup(B)
+        row = {"batch": B, "n_steps": n_steps}
+
+        def fast():
+            return jax.block_until_ready(
+                fj.simulate_batch(ac, s0, DT, n_steps, tr.controls, save_every=10))
+
+        read_compile()
+        t = time.perf_counter()
+        fast()
+        row["first_call_s"] = time.perf_counter() - t
+        row["compile_s"] = read_compile()
+        row["fast_s"] = _best(fast)
+        row["fast_steps_per_s"] = B * n_steps / row["fast_s"]
+        if B <= reference_max_batch:
+            ref_steps = max(120, n_steps // 4 // 10 * 10)
+            sim = jax.jit(jax.vmap(lambda s: fj.simulate(ac, s, DT, ref_steps, tr.controls)))
+            if B == 1:
+                sim = jax.jit(lambda s: fj.simulate(ac, jax.tree.map(lambda x: x[0], s), DT,
+                                                    ref_steps, tr.controls))
+            jax.block_until_ready(sim(s0))
+            read_compile()
+            row["ref_s"] = _best(lambda: jax.block_until_ready(sim(s0)))
+            row["ref_steps_per_s"] = B * ref_steps / row["ref_s"]
+        rows.append(row)
+        print(f"  batch {B:6d}: {row['fast_steps_per_s']:.3e} aircraft-steps/s "
+              f"(reference {row.get('ref_steps_per_s', float('nan')):.3e}), compile "
+              f"{row['compile_s']:.2f} s", file=sys.stderr, flush=True)
+    return {"rows": rows, "devices": len(jax.devices())}
+
+
+def work_devices(batch, n_steps):
+    """simulate_batch throughput on however many devices this process has."""
+    import jax
+
+    import flightjax as fj
+
+    ac, tr, s0 = _setup(batch)
+
+    def fast():
+        return jax.block_until_ready(
+            fj.simulate_batch(ac, s0, DT, n_steps, tr.controls, save_every=10))
+
+    fast()
+    t = _best(fast)
+    return {"devices": len(jax.devices()), "batch": batch, "n_steps": n_steps, "s": t,
+            "steps_per_s": batch * n_steps / t}
+
+
+def _flops_of(fn, *args):
+    import jax
+
+    compiled = jax.jit(fn).lower(*args).compile()
+    cost = compiled.cost_analysis()
+    cost = cost[0] if isinstance(cost, list | tuple) else cost
+    return float(cost.get("flops", float("nan"))), float(cost.get("transcendentals", 0.0))
+
+
+def work_flops(batch):
+    """XLA's FLOP count per aircraft-step and a float32 matmul as the reachable peak.
+
+    XLA's cost analysis counts a loop body once whatever its trip count, and
+    :func:`flightjax.simulate_batch` runs loops over chunks, steps and RK4 stages, so the
+    count is taken of a loop-free program: one RK4 step of `batch` lanes built from the
+    same kernel functions (:mod:`flightjax.batched`), with the four stages unrolled."""
+    import jax
+    import jax.numpy as jnp
+
+    from flightjax import batched as bk
+    from flightjax.integrator import rk4_step
+
+    ac, tr, s0 = _setup(batch)
+    c = tr.controls
+    y = jax.tree.map(lambda x: jnp.moveaxis(x, 0, -1), s0)   # lanes last: (k, B)
+    dtype = y.v_w.dtype
+
+    def one_step(y, one):
+        prep = bk.prepare(ac, 1, False, one)
+        fr = bk.frames(prep, jnp.stack([jnp.asarray(getattr(c, k), dtype) for k in
+                                        ("elevator", "aileron", "rudder", "flaps")]))
+        ctl = tuple(jnp.asarray(getattr(c, k), dtype) for k in
+                    ("throttle", "prop_speed_target", "prop_feather"))
+
+        def f(y):
+            return bk.derivative(prep, y, ctl, jnp.zeros(3, dtype), fr)
+
+        return bk.renormalize(rk4_step(f, y, jnp.asarray(DT, dtype)))
+
+    one = jnp.ones((), dtype)
+    flops, trans = _flops_of(one_step, y, one)
+    out = {"flops_per_aircraft_step": flops / batch,
+           "transcendentals_per_aircraft_step": trans / batch}
+    # the same count for twice the lanes: per-lane work, not a fixed overhead
+    y2 = jax.tree.map(lambda x: jnp.concatenate([x, x], axis=-1), y)
+    out["flops_per_aircraft_step_2x"] = _flops_of(one_step, y2, one)[0] / (2 * batch)
+    n = 4096
+    a = jnp.ones((n, n), jnp.float32)
+    mm = jax.jit(lambda a: a @ a)
+    jax.block_until_ready(mm(a))
+    t = _best(lambda: jax.block_until_ready(mm(a)))
+    out["matmul_gflops"] = 2 * n**3 / t / 1e9
+    out["batch"] = batch
+    out["n_surfaces"] = ac.n_surfaces
+    return out
+
+
+def work_gradient(batch, horizons, ratio_horizon, save_every):
+    """Output-error loss gradient: time ratio to the forward pass and XLA's temporary
+    memory of the compiled programs against the horizon. The loss compares every
+    `save_every`-th state (measurements at 120/`save_every` Hz), so that the trajectory
+    the loss reads, and its cotangent, do not hide what the rematerialisation saves."""
+    import math
+
+    import equinox as eqx
+    import jax
+    import jax.numpy as jnp
+
+    import flightjax as fj
+
+    read_compile = _compile_timer()
+    ac, tr, s0 = _setup(batch)
+    out = {"batch": batch, "rows": [], "save_every": save_every}
+
+    def make(n_steps, K):
+        ref = fj.simulate_batch(ac, s0, DT, n_steps, tr.controls, save_every=save_every)
+        target = jax.tree.map(lambda x: x + 0.01, (ref.p_w, ref.v_w, ref.omega_b))
+
+        def loss(scale):
+            a = eqx.tree_at(lambda a: (a.surfaces.c0, a.surfaces.cz), ac,
+                            (ac.surfaces.c0 * scale[0], ac.surfaces.cz * scale[1]))
+            traj = fj.simulate_batch(a, s0, DT, n_steps, tr.controls, save_every=save_every,
+                                     checkpoint_every=K)
+            r = (traj.p_w - target[0], traj.v_w - target[1], traj.omega_b - target[2])
+            return sum(jnp.mean(x**2) for x in r)
+
+        return loss
+
+    x0 = jnp.ones(2, s0.v_w.dtype)
+    for n_steps in horizons:
+        K_sqrt = 2 ** round(math.log2(math.sqrt(n_steps)))
+        for K in (None, K_sqrt):
+            loss = make(n_steps, K)
+            fwd = jax.jit(loss)
+            grad = jax.jit(jax.value_and_grad(loss))
+            read_compile()
+            jax.block_until_ready(fwd(x0))
+            c_fwd = read_compile()
+            jax.block_until_ready(grad(x0))
+            c_grad = read_compile()
+            mem_f = fwd.lower(x0).compile().memory_analysis()
+            mem_g = grad.lower(x0).compile().memory_analysis()
+            row = {"n_steps": n_steps, "checkpoint_every": K,
+                   "fwd_compile_s": c_fwd, "grad_compile_s": c_grad,
+                   "fwd_temp_bytes": int(mem_f.temp_size_in_bytes),
+                   "grad_temp_bytes": int(mem_g.temp_size_in_bytes)}
+            if n_steps == ratio_horizon:
+                row["fwd_s"] = _best(lambda: jax.block_until_ready(fwd(x0)))
+                row["grad_s"] = _best(lambda: jax.block_until_ready(grad(x0)))
+                row["ratio"] = row["grad_s"] / row["fwd_s"]
+            g = grad(x0)[1]
+            row["grad_finite"] = bool(jnp.all(jnp.isfinite(g)))
+            out["rows"].append(row)
+            print(f"  gradient n={n_steps} K={K}: temp {row['grad_temp_bytes'] / 1e6:.1f} MB"
+                  + (f", ratio {row['ratio']:.2f}" if "ratio" in row else ""),
+                  file=sys.stderr, flush=True)
+    return out
+
+
+def work_sweep(n_configs, n_alpha):
+    """One compiled polar of `n_configs` coefficient sets of the aircraft's surfaces."""
+    import equinox as eqx
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    import flightjax as fj
+
+    ac = fj.load_aircraft(CONFIG).aircraft
+    s = ac.surfaces
+    rng = np.random.default_rng(0)
+    scale = jnp.asarray(rng.uniform(0.5, 1.5, (n_configs, 1)), s.cz.dtype)
+    # a family of stall peaks (every surface's, scaled by one factor per set)
+    batch = jax.vmap(lambda k: eqx.tree_at(lambda t: t.stall_peak, s, s.stall_peak * k)
+                     )(scale)
+    alpha = jnp.linspace(-np.pi, np.pi, n_alpha, dtype=s.cz.dtype)
+    f = jax.jit(lambda b: fj.polar(b, alpha, batch_ndim=1))
+    jax.block_until_ready(f(batch))
+    t = _best(lambda: jax.block_until_ready(f(batch)))
+    evals = n_configs * ac.n_surfaces * n_alpha
+    return {"n_configs": n_configs, "n_surfaces": ac.n_surfaces, "n_alpha": n_alpha,
+            "s": t, "surface_evals_per_s": evals / t}
+
+
+def work_jsbsim(n_steps, n_instances):
+    from flightjax import jsbsim
+
+    try:
+        import jsbsim as _  # noqa: F401
+    except ImportError:
+        return {"available": False}
+    r = jsbsim.steps_per_second("c172x", n_steps=n_steps, n_instances=n_instances, dt=DT)
+    r["available"] = True
+    return r
+
+
+WORKERS = {"forward": work_forward, "devices": work_devices, "flops": work_flops,
+           "gradient": work_gradient, "sweep": work_sweep, "jsbsim": work_jsbsim}
+
+# --------------------------------------------------------------------------- parent side
+
+
+def _spawn(name, kwargs, *, devices=1):
+    env = dict(os.environ, JAX_PLATFORMS="cpu", FLIGHTJAX_NO_CACHE="1")
+    env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") +
+                        f" --xla_force_host_platform_device_count={devices}").strip()
+    t = time.perf_counter()
+    out = subprocess.run([sys.executable, __file__, "--worker", name, json.dumps(kwargs)],
+                         capture_output=True, text=True, env=env, cwd=ROOT)
+    sys.stderr.write(out.stderr[-4000:] if out.returncode else
+                     "".join(l + "\n" for l in out.stderr.splitlines() if l.startswith("  ")))
+    if out.returncode:
+        raise SystemExit(f"benchmark section {name!r} failed (exit {out.returncode})")
+    print(f"[{name} ({devices} device{'s' if devices > 1 else ''}): "
+          f"{time.perf_counter() - t:.0f} s]", file=sys.stderr, flush=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def _cli_compile(cache_dir, out_csv):
+    """Summed XLA compile (or cache-load) time of one CLI simulate run, and its wall time."""
+    env = dict(os.environ, JAX_PLATFORMS="cpu", JAX_LOG_COMPILES="1")
+    env.pop("FLIGHTJAX_NO_CACHE", None)
+    t = time.perf_counter()
+    out = subprocess.run([sys.executable, "-m", "flightjax", "--cache-dir", str(cache_dir),
+                          "simulate", str(CONFIG), "--seconds", "10", "--no-plot",
+                          "--out", str(out_csv)], capture_output=True, text=True, env=env,
+                         cwd=ROOT)
+    wall = time.perf_counter() - t
+    if out.returncode:
+        raise SystemExit("CLI run failed:\n" + out.stderr[-3000:])
+    times = [float(x) for x in
+             re.findall(r"Finished XLA compilation of .* in ([0-9.e-]+) sec", out.stderr)]
+    return {"compile_s": sum(times), "programs": len(times), "wall_s": wall}
+
+
+def _plot(forward, two_dev, jsb, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = forward["rows"]
+    fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=110)
+    ax.loglog([r["batch"] for r in rows], [r["fast_steps_per_s"] for r in rows], "o-",
+              label="simulate_batch (lanes-last kernel), 1 device")
+    ref = [r for r in rows if "ref_steps_per_s" in r]
+    ax.loglog([r["batch"] for r in ref], [r["ref_steps_per_s"] for r in ref], "s--",
+              label="jax.vmap(simulate) (reference kernel)")
+    if two_dev:
+        ax.loglog([two_dev["batch"]], [two_dev["steps_per_s"]], "D", ms=8,
+                  label=f"simulate_batch, {two_dev['devices']} host devices")
+    if jsb.get("available"):
+        ax.axhline(jsb["single_steps_per_s"], color="k", lw=1, ls=":",
+                   label="JSBSim c172x, one instance")
+        ax.axhline(1e7, color="r", lw=1, ls="-.", label="target at batch 4096")
+    ax.set_xlabel("batch size (aircraft)")
+    ax.set_ylabel("aircraft-steps per second")
+    ax.set_title("flightjax forward rollouts, C172-like, float32, RK4, 2 vCPU")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def _fmt(x, p=3):
+    return f"{x:.{p}g}" if isinstance(x, float) else str(x)
+
+
+def _report(res, args, wall):
+    fw, jsb, fl, gr, sw, dev, cli = (res[k] for k in ("forward", "jsbsim", "flops",
+                                                       "gradient", "sweep", "devices",
+                                                       "cli"))
+    by_b = {r["batch"]: r for r in fw["rows"]}
+    single = jsb.get("single_steps_per_s", float("nan"))
+    rr = jsb.get("round_robin_steps_per_s", float("nan"))
+    # nominal peak: AVX-512, 2 FMA units per core, 16 float32 lanes, 2 FLOP per FMA
+    ghz = res["machine"]["ghz"]
+    nominal = res["machine"]["cpus"] * 2 * 16 * 2 * ghz
+    b_fl = fl["batch"]
+    achieved = fl["flops_per_aircraft_step"] * by_b[b_fl]["fast_steps_per_s"] / 1e9
+    ratio_rows = [r for r in gr["rows"] if "ratio" in r]
+    mem = {}
+    for r in gr["rows"]:
+        mem.setdefault(r["n_steps"], {})[r["checkpoint_every"]] = r
+    one, two = dev
+    speedup = two["steps_per_s"] / one["steps_per_s"]
+    lines = []
+    w = lines.append
+    w("# Performance")
+    w("")
+    w(f"Measured {res['date']} with `python benchmarks/run.py{' --quick' if args.quick else ''}`"
+      f" ({wall / 60:.1f} min) on {res['machine']['cpus']} vCPU "
+      f"({res['machine']['cpu']}, {ghz:.1f} GHz, AVX-512), no GPU; "
+      f"Python {res['machine']['python']}, jax {res['machine']['jax']}, "
+      f"jsbsim {jsb.get('jsbsim_version', 'absent')}. Everything below comes from that one "
+      "run; the machine is shared and noisy, so compare ratios within the run rather than "
+      "absolute figures across runs. Times are the best of repeated calls; every section "
+      "runs in a fresh interpreter.")
+    w("")
+    w(f"Workload: the bundled C172-like config (`configs/c172.toml`: {fl['n_surfaces']} "
+      "surfaces, one propeller with its engine), trimmed at 55 m/s and 1000 m, float32, RK4 at "
+      "dt = 1/120 s, every 10th state recorded. JSBSim: `c172x`, output off, the same dt.")
+    w("")
+    w("![throughput against batch size](performance.png)")
+    w("")
+    w("## Forward rollouts")
+    w("")
+    w("| batch | steps | simulate_batch, aircraft-steps/s | vmap(simulate), aircraft-steps/s "
+      "| x JSBSim (1 instance) | compile + first call overhead, s |")
+    w("|---:|---:|---:|---:|---:|---:|")
+    for r in fw["rows"]:
+        w(f"| {r['batch']} | {r['n_steps']} | {r['fast_steps_per_s']:.3g} | "
+          f"{_fmt(r.get('ref_steps_per_s', '-'))} | {r['fast_steps_per_s'] / single:.1f} | "
+          f"{r['compile_s']:.2f} |")
+    w("")
+    w(f"JSBSim c172x: {single:.3g} steps/s one instance, {rr:.3g} steps/s with "
+      f"{jsb.get('n_instances')} instances stepped round-robin (the way a Python loop drives a "
+      "batch).")
+    w("")
+    w(f"Two devices (`--xla_force_host_platform_device_count=2`, fresh interpreter each) at "
+      f"batch {one['batch']}: {one['steps_per_s']:.3g} aircraft-steps/s on one device, "
+      f"{two['steps_per_s']:.3g} on two: x{speedup:.2f}.")
+    w("")
+    w("## Cost per aircraft-step")
+    w("")
+    w(f"XLA's cost analysis of one compiled RK4 step of {b_fl} lanes (a loop-free program "
+      "built from the same kernel functions; XLA counts a loop body once, so the rollout "
+      "itself cannot be counted): "
+      f"{fl['flops_per_aircraft_step']:.0f} FLOP and "
+      f"{fl['transcendentals_per_aircraft_step']:.0f} transcendental operations per "
+      f"aircraft-step ({fl['flops_per_aircraft_step_2x']:.0f} with twice the lanes). "
+      "At the measured batch-{b} rate that is {a:.1f} GFLOP/s: "
+      "{p:.1f} % of the nominal peak ({nom:.0f} GFLOP/s = {c} vCPU x 2 FMA units x 16 "
+      "float32 lanes x 2 x {g:.1f} GHz; if the two vCPUs are hyperthreads of one core the "
+      "peak is half that) and {m:.1f} % of a float32 4096x4096 matmul measured in the same "
+      "run ({mm:.0f} GFLOP/s)."
+      .format(b=b_fl, a=achieved, p=100 * achieved / nominal, nom=nominal,
+              c=res["machine"]["cpus"], g=ghz, m=100 * achieved / fl["matmul_gflops"],
+              mm=fl["matmul_gflops"]))
+    w("")
+    w("## Gradients")
+    w("")
+    w(f"Output-error loss (mean squared error of position, velocity and rates against a "
+      f"reference trajectory, sampled every {gr['save_every']} steps, "
+      f"{120 / gr['save_every']:.1f} Hz) of {gr['batch']} aircraft, gradient w.r.t. two coefficient "
+      "scales (every surface's `c0` and `cz`), `jax.value_and_grad` of "
+      "`simulate_batch(..., checkpoint_every=K)`.")
+    w("")
+    w("| steps | K (remat segment) | forward, s | value and gradient, s | ratio | "
+      "forward temp, MB | gradient temp, MB | compile fwd / grad, s |")
+    w("|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for r in gr["rows"]:
+        w(f"| {r['n_steps']} | {r['checkpoint_every'] or 'none'} | "
+          f"{_fmt(r.get('fwd_s', '-'))} | {_fmt(r.get('grad_s', '-'))} | "
+          f"{_fmt(r.get('ratio', '-'))} | {r['fwd_temp_bytes'] / 1e6:.2f} | "
+          f"{r['grad_temp_bytes'] / 1e6:.2f} | {r['fwd_compile_s']:.2f} / "
+          f"{r['grad_compile_s']:.2f} |")
+    w("")
+    w("Memory is XLA's temporary-buffer size of the compiled program "
+      "(`compiled.memory_analysis().temp_size_in_bytes`), which is what grows with the "
+      "horizon; with K = 2^round(log2(sqrt(n))) it grows like n/K + K.")
+    w("")
+    w("## Stall sweep")
+    w("")
+    w(f"`flightjax.polar` of {sw['n_configs']} coefficient sets x {sw['n_surfaces']} "
+      f"surfaces x {sw['n_alpha']} angles of attack in one compiled call: "
+      f"{sw['surface_evals_per_s']:.3g} surface evaluations/s ({sw['s'] * 1e3:.1f} ms).")
+    w("")
+    w("## Compilation cache")
+    w("")
+    w(f"`flightjax simulate configs/c172.toml --seconds 10` twice with a fresh "
+      f"`--cache-dir`: compile {cli[0]['compile_s']:.2f} s ({cli[0]['programs']} programs, "
+      f"run {cli[0]['wall_s']:.1f} s wall) the first time, {cli[1]['compile_s']:.2f} s "
+      f"(loaded from the cache, run {cli[1]['wall_s']:.1f} s wall) the second.")
+    w("")
+    w("## Against the targets of issue 7")
+    w("")
+    b4 = by_b.get(4096)
+    b1 = by_b.get(1)
+    rt = ratio_rows[0] if ratio_rows else {}
+    ns = sorted(mem)
+    gsq = [mem[n][max(k for k in mem[n] if k)]["grad_temp_bytes"] for n in ns]
+    gfull = [mem[n][None]["grad_temp_bytes"] for n in ns]
+    fwd_compile = max(r["compile_s"] for r in fw["rows"])
+    grad_compile = max(r["grad_compile_s"] for r in gr["rows"])
+
+    def met(ok):
+        return "met" if ok else "**missed**"
+
+    targets = []
+    if b4:
+        targets.append(("forward, batch 4096", ">= 1e7 aircraft-steps/s (~100x JSBSim)",
+                        f"{b4['fast_steps_per_s']:.3g} ({b4['fast_steps_per_s'] / single:.0f}x)",
+                        met(b4["fast_steps_per_s"] >= 1e7)))
+    targets.append(("share of FLOP peak", ">= 15 %", f"{100 * achieved / nominal:.1f} %",
+                    met(achieved / nominal >= 0.15)))
+    if b1:
+        targets.append(("batch 1", ">= 3x JSBSim single",
+                        f"{b1['fast_steps_per_s'] / single:.2f}x",
+                        met(b1["fast_steps_per_s"] >= 3 * single)))
+    if rt:
+        targets.append((f"gradient of {rt['n_steps']}-step loss", "<= 3x forward",
+                        f"{rt['ratio']:.2f}x", met(rt["ratio"] <= 3)))
+    growth = gsq[-1] / gsq[0]
+    horizon = ns[-1] / ns[0]
+    targets.append(("gradient memory", f"grows <= sqrt(horizon) (x{horizon ** 0.5:.0f} over "
+                    f"{ns[0]}..{ns[-1]} steps)",
+                    f"x{growth:.2f} with K~sqrt(n) (x{gfull[-1] / gfull[0]:.1f} without)",
+                    met(growth <= 1.05 * horizon ** 0.5)))
+    targets.append(("compile, forward", "< 5 s", f"{fwd_compile:.2f} s (largest batch)",
+                    met(fwd_compile < 5)))
+    targets.append(("compile, gradient", "< 10 s", f"{grad_compile:.2f} s (longest)",
+                    met(grad_compile < 10)))
+    targets.append(("second CLI run", "< 1 s of compile", f"{cli[1]['compile_s']:.2f} s",
+                    met(cli[1]["compile_s"] < 1)))
+    targets.append((f"two devices, batch {one['batch']}", ">= 1.8x one device",
+                    f"x{speedup:.2f}", met(speedup >= 1.8)))
+    w("| figure | target | measured | |")
+    w("|---|---|---|---|")
+    for t in targets:
+        w("| " + " | ".join(t) + " |")
+    w("")
+    w(LIMITS.format(ratio=fl["flops_per_aircraft_step"] / 4700,
+                    need=fl["flops_per_aircraft_step"] * 1e7 / 1e9,
+                    need_pct=100 * fl["flops_per_aircraft_step"] * 1e7 / 1e9 / nominal,
+                    fpas=fl["flops_per_aircraft_step"],
+                    tpas=fl["transcendentals_per_aircraft_step"],
+                    ns=fw["rows"][0]["fast_steps_per_s"]))
+    w(SCALING_OUT)
+    return "\n".join(lines) + "\n", targets
+
+
+LIMITS = """\
+## What limits it
+
+- **Work per aircraft-step.** The bundled C172-like config has 20 surfaces (each wing is
+  split into segments) and a propeller with its engine: XLA counts {fpas:.0f} FLOP and
+  {tpas:.0f} transcendental operations (exp, log, atan2, sqrt) per aircraft-step of RK4,
+  {ratio:.1f} times the 4,700 FLOP of the 10-surface minimal model the issue's reference
+  figures come from. At a fixed FLOP rate the aircraft-step rate is inversely
+  proportional to that count: 1e7 aircraft-steps/s of this config would be
+  {need:.0f} GFLOP/s, {need_pct:.0f} % of the nominal peak.
+- **Transcendentals and branches.** The stall function's smoothed four cases, the
+  propeller's advance-ratio regimes and the atmosphere's power law are evaluated for
+  every lane (`where`, no branches), and the transcendental functions are polynomial
+  approximations on the CPU costing tens of FLOP-equivalents each that XLA does not count
+  as FLOP: the counted FLOP rate understates the work done.
+- **One aircraft (batch 1).** A single aircraft has its 20 surfaces as the only vector
+  lanes; each RK4 step is a chain of small dependent operations, and XLA:CPU's per-op
+  overhead inside the compiled loop, not arithmetic, sets the rate ({ns:.3g} steps/s).
+- **Gradients.** Reverse mode through the scan stores (or, with `checkpoint_every`,
+  recomputes) every stage's intermediates; the backward pass of the lanes-last kernel does
+  roughly three times the forward's arithmetic plus the rematerialised forward.
+"""
+
+SCALING_OUT = """\
+## Scaling out
+
+Batched entry points (`simulate_batch`, `polar_batch`, and `fit` for output error) split
+their batch over every device JAX sees (`devices=` picks a subset), with a one-axis mesh
+named `"batch"`. On one CPU host, ask for several host devices before JAX starts:
+
+    FLIGHTJAX_CPU_DEVICES=2 python my_script.py          # or flightjax.configure_cpu_devices(2)
+
+Across hosts, start the same script in every process with JAX's own runtime; the mesh then
+spans every process's devices and each process passes the same (host) inputs:
+
+    import jax, flightjax as fj
+    jax.distributed.initialize(coordinator_address="host0:1234", num_processes=N,
+                               process_id=RANK)            # before anything else touches JAX
+    traj = fj.simulate_batch(aircraft, states, dt, n_steps, controls)   # a global array
+    from jax.experimental import multihost_utils
+    local = multihost_utils.process_allgather(traj)       # every process gets the whole batch
+
+The same code runs on GPU or TPU hosts (one device per accelerator). The tests run the
+sharded paths on 4 XLA host devices (`tests/test_parallel.py`) and check them against one
+device: bitwise for a shared aircraft, to 1e-12 relative otherwise, and the fit to rounding.
+"""
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--quick", action="store_true", help="smaller sizes (a smoke run)")
+    p.add_argument("--out", default=str(ROOT / "docs" / "performance.md"))
+    p.add_argument("--json", default=None, help="also write the raw results here")
+    p.add_argument("--worker", nargs=2, help=argparse.SUPPRESS)
+    args = p.parse_args(argv)
+    if args.worker:
+        name, kw = args.worker
+        print(json.dumps(WORKERS[name](**json.loads(kw))))
+        return
+    q = args.quick
+    t0 = time.perf_counter()
+    import jax
+
+    res = {"date": datetime.date.today().isoformat(),
+           "machine": {"cpus": os.cpu_count(), "cpu": platform.processor() or
+                       _cpu_name(), "ghz": _ghz(), "python": platform.python_version(),
+                       "jax": jax.__version__}}
+    batches = [1, 64, 1024, 4096] if q else [1, 64, 1024, 4096, 16384]
+    res["jsbsim"] = _spawn("jsbsim", {"n_steps": 2000 if q else 10000, "n_instances": 16})
+    res["forward"] = _spawn("forward", {"batches": batches,
+                                        "aircraft_steps": 5e5 if q else 4e6,
+                                        "reference_max_batch": 1024 if q else 4096})
+    res["flops"] = _spawn("flops", {"batch": 4096})
+    res["devices"] = [_spawn("devices", {"batch": 8192, "n_steps": 60 if q else 240},
+                             devices=d) for d in (1, 2)]
+    res["gradient"] = _spawn("gradient", {"batch": 64,
+                                          "horizons": [256, 1024] if q else [256, 1024, 4096],
+                                          "ratio_horizon": 1024, "save_every": 16})
+    res["sweep"] = _spawn("sweep", {"n_configs": 64, "n_alpha": 361})
+    with tempfile.TemporaryDirectory() as tmp:
+        res["cli"] = [_cli_compile(pathlib.Path(tmp) / "cache", pathlib.Path(tmp) / "o.csv")
+                      for _ in range(2)]
+    wall = time.perf_counter() - t0
+    out = pathlib.Path(args.out)
+    text, targets = _report(res, args, wall)
+    out.write_text(text)
+    _plot(res["forward"], res["devices"][1], res["jsbsim"], out.with_suffix(".png"))
+    if args.json:
+        pathlib.Path(args.json).write_text(json.dumps(res, indent=1))
+    print(text)
+    print(f"wrote {out} and {out.with_suffix('.png')}", file=sys.stderr)
+
+
+def _cpu_name():
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.machine()
+
+
+def _ghz():
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("cpu MHz"):
+                return float(line.split(":", 1)[1]) / 1000
+    except OSError:
+        pass
+    return float("nan")
+
+
+if __name__ == "__main__":
+    main()
