@@ -88,3 +88,10 @@ from .trim import trim_solve as trim_solve
 from .twin import synthetic_flight as synthetic_flight
 
 __version__ = "0.1.0"
+
+# FLIGHTJAX_CPU_DEVICES=N: split batched entry points over N host devices (one XLA thread
+# pool each; see docs/performance.md). Must take effect before JAX starts its backends.
+if __import__("os").environ.get("FLIGHTJAX_CPU_DEVICES", "").strip():
+    from .parallel import configure_cpu_devices as _configure_cpu_devices
+
+    _configure_cpu_devices()

@@ -349,3 +349,18 @@ def test_cache_can_be_disabled(tmp_path, monkeypatch):
     assert not (tmp_path / "x").exists()
     monkeypatch.setenv("FLIGHTJAX_NO_CACHE", "0")
     assert not cache.cache_disabled()
+
+
+def test_flightjax_cpu_devices_environment_variable_sets_the_device_count():
+    code = "import flightjax, jax; print(len(jax.devices()))"
+    env = dict(os.environ, JAX_PLATFORMS="cpu", FLIGHTJAX_CPU_DEVICES="3")
+    env.pop("XLA_FLAGS", None)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env=env, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip() == "3"
+    env["FLIGHTJAX_CPU_DEVICES"] = "two"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env=env, timeout=120)
+    assert out.returncode != 0 and "FLIGHTJAX_CPU_DEVICES: must be an integer, got 'two'" \
+        in out.stderr
