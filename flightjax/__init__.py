@@ -46,6 +46,7 @@ from .health import flight_status as flight_status
 from .health import simulate_checked as simulate_checked
 from .health import simulate_with_status as simulate_with_status
 from .integrator import rk4_step as rk4_step
+from .integrator import rk4_step_looped as rk4_step_looped
 from .linearize import Linearization as Linearization
 from .linearize import Mode as Mode
 from .linearize import linearize as linearize

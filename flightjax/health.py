@@ -144,17 +144,17 @@ def _all_finite(tree) -> jax.Array:
 @jax.custom_jvp
 def _masked_step(aircraft, mp, state, controls, wind_w, dt):
     """One RK4 step whose tangents are masked to zero where its output is not finite."""
-    return _step(aircraft, mp, state, controls, wind_w, dt)
+    return _step(aircraft, mp, state, controls, wind_w, dt, looped=True)
 
 
 @_masked_step.defjvp
 def _masked_step_jvp(primals, tangents):
-    out = _step(*primals)
+    out = _step(*primals, looped=True)
     bad = ~_all_finite(out)
     # Mask the INPUT tangents, so that the transpose (reverse mode) selects zeros instead
     # of multiplying the step's non-finite partials by a zero cotangent.
     tangents = jax.tree.map(lambda t: jnp.where(bad, jnp.zeros_like(t), t), tangents)
-    _, t_out = jax.jvp(_step, primals, tangents)
+    _, t_out = jax.jvp(lambda *a: _step(*a, looped=True), primals, tangents)
     t_out = jax.tree.map(lambda t: jnp.where(bad, jnp.zeros_like(t), t), t_out)
     return out, t_out
 

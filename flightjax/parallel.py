@@ -42,7 +42,7 @@ from . import batched as bk
 from ._validation import InputError, as_array, is_concrete, require_unit_quaternion
 from .aircraft import Aircraft
 from .controls import Controls
-from .integrator import rk4_step
+from .integrator import rk4_step, rk4_step_looped
 from .state import State
 
 __all__ = ["simulate_batch", "polar_batch", "batch_mesh", "configure_cpu_devices",
@@ -176,34 +176,6 @@ def _wind_3d(wind_w, B: int, n_steps: int, dtype):
 # --------------------------------------------------------------------------- the rollout
 
 
-def _rk4_loop(f, y, dt):
-    """:func:`flightjax.integrator.rk4_step` with the four stages as one ``lax.scan``, so
-    the derivative is traced and compiled once instead of four times (a quarter of the
-    program, and of its compile time). Stage input ``y + a_i k_(i-1)`` with
-    ``a = (0, dt/2, dt/2, dt)``, sum ``((k1 + 2 k2) + 2 k3) + k4``: the same floating-point
-    operations in the same order as ``rk4_step``.
-
-    The stage coefficients are computed from the loop counter rather than sliced from an
-    array: a dynamic slice fused into the kernel's loops (forward or backward) keeps XLA
-    from vectorising them. Under reverse mode each stage is rematerialised
-    (``jax.checkpoint``): the backward pass keeps the stage inputs, not every intermediate
-    of the kernel."""
-    zero = jax.tree.map(jnp.zeros_like, y)
-    dtype = jnp.result_type(y.v_w)
-    half = jnp.asarray(0.5, dtype) * dt
-    f = jax.checkpoint(f, prevent_cse=False)
-
-    def stage(carry, _):
-        i, k_prev, acc = carry
-        ai = jnp.where(i == 0, jnp.zeros((), dtype), jnp.where(i == 3, dt, half))
-        wi = jnp.where((i == 0) | (i == 3), jnp.ones((), dtype), jnp.asarray(2.0, dtype))
-        k = f(jax.tree.map(lambda yi, ki: yi + ai * ki, y, k_prev))
-        return (i + 1, k, jax.tree.map(lambda s, ki: s + wi * ki, acc, k)), None
-
-    (_, _, acc), _ = jax.lax.scan(stage, (jnp.int32(0), zero, zero), None, length=4)
-    return jax.tree.map(lambda yi, si: yi + dt * (si / 6), y, acc)
-
-
 def _rollout_lanes(aircraft, batched_ac, y0, dt, ctrl, wind, one, *, n_lanes, n_steps,
                    save_every, checkpoint_every):
     """One chunk: lanes-last initial state `y0` (leaves ``(k, *L)``) -> trajectory
@@ -237,7 +209,7 @@ def _rollout_lanes(aircraft, batched_ac, y0, dt, ctrl, wind, one, *, n_lanes, n_
             # one aircraft (its surfaces are the only lanes): the unrolled stages run
             # faster than a loop over them (measured: docs/performance.md)
             return bk.renormalize(rk4_step(f, y, dt))
-        return bk.renormalize(_rk4_loop(f, y, dt))
+        return bk.renormalize(rk4_step_looped(f, y, dt, remat=True))
 
     def record(y, k0):
         if save_every == 1:

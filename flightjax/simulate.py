@@ -12,7 +12,7 @@ from ._validation import InputError, as_array, is_concrete
 from .aircraft import Aircraft
 from .controls import Controls
 from .dynamics import state_derivative
-from .integrator import renormalize, rk4_step
+from .integrator import renormalize, rk4_step, rk4_step_looped
 from .state import State
 
 __all__ = ["simulate", "step"]
@@ -21,11 +21,11 @@ __all__ = ["simulate", "step"]
 TRACE_COUNTS: collections.Counter = collections.Counter()
 
 
-def _step(aircraft, mp, state, controls, wind_w, dt):
+def _step(aircraft, mp, state, controls, wind_w, dt, *, looped=False):
     def f(y):
         return state_derivative(aircraft, mp, y, controls, wind_w)
 
-    return renormalize(rk4_step(f, state, dt))
+    return renormalize((rk4_step_looped if looped else rk4_step)(f, state, dt))
 
 
 def step(aircraft: Aircraft, state: State, dt, controls: Controls | None = None,
@@ -51,7 +51,7 @@ def _rollout_impl(aircraft, state0, dt, controls, wind_w, n_steps):
     def body(state, k):
         c = jax.tree.map(lambda x, s: x[k] if s else x, controls, ctrl_series)
         w = wind_w[k] if wind_series else wind_w
-        new = _step(aircraft, mp, state, c, w, dt)
+        new = _step(aircraft, mp, state, c, w, dt, looped=True)
         return new, new
 
     _, traj = jax.lax.scan(body, state0, jnp.arange(n_steps))

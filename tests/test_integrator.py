@@ -1,15 +1,23 @@
 """RK4 order, quaternion norm and pytree genericity."""
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
+from jax.test_util import check_grads
 
 import flightjax as fj
+from flightjax.integrator import rk4_step_looped
 
 from .helpers import principal_body
 
 
-def test_rk4_generic_pytree_order_on_oscillator():
+@pytest.mark.parametrize("step", [fj.rk4_step, rk4_step_looped,
+                                  functools.partial(rk4_step_looped, remat=True)],
+                         ids=["unrolled", "looped", "looped-remat"])
+def test_rk4_generic_pytree_order_on_oscillator(step):
     # y'' = -y as a pytree {x, v}; exact solution cos, -sin.
     def f(y):
         return {"x": y["v"], "v": -y["x"]}
@@ -17,11 +25,37 @@ def test_rk4_generic_pytree_order_on_oscillator():
     def solve(dt, T=10.0):
         y = {"x": jnp.array(1.0), "v": jnp.array(0.0)}
         n = int(round(T / dt))
-        y = jax.lax.fori_loop(0, n, lambda i, y: fj.rk4_step(f, y, dt), y)
+        y = jax.lax.fori_loop(0, n, lambda i, y: step(f, y, dt), y)
         return abs(float(y["x"]) - np.cos(T)) + abs(float(y["v"]) + np.sin(T))
 
     e1, e2 = solve(0.1), solve(0.05)
     assert 16 * 0.75 < e1 / e2 < 16 * 1.25
+
+
+def test_looped_stages_equal_the_unrolled_step_and_their_gradients():
+    """rk4_step_looped evaluates rk4_step's operations in the same order: equal to
+    rounding, in value and in both AD modes (with and without per-stage remat)."""
+    def f(y):
+        return {"a": jnp.sin(y["b"]) * y["a"], "b": y["a"] ** 2 - jnp.tanh(y["b"])}
+
+    y = {"a": jnp.array([0.3, -1.2, 2.0]), "b": jnp.array([1.0, 0.5, -0.7])}
+    ref = fj.rk4_step(f, y, 0.1)
+    for remat in (False, True):
+        step = functools.partial(rk4_step_looped, remat=remat)
+        got = step(f, y, 0.1)
+        for k in y:
+            np.testing.assert_allclose(got[k], ref[k], rtol=1e-15, atol=1e-15)
+
+        def loss(y, step=step):
+            out = step(f, y, 0.1)
+            return jnp.sum(out["a"] * out["b"])
+
+        g_ref = jax.grad(lambda y: jnp.sum(fj.rk4_step(f, y, 0.1)["a"]
+                                           * fj.rk4_step(f, y, 0.1)["b"]))(y)
+        for g in (jax.grad(loss)(y), jax.jacfwd(loss)(y)):
+            for k in y:
+                np.testing.assert_allclose(g[k], g_ref[k], rtol=1e-13, atol=1e-15)
+        check_grads(loss, (y,), order=1, modes=("fwd", "rev"))
 
 
 def test_simulate_global_error_order_symmetric_top():
