@@ -18,6 +18,10 @@ os.environ.pop("FLIGHTJAX_NO_CACHE", None)
 os.environ["FLIGHTJAX_CACHE_DIR"] = SESSION_CACHE       # the CLI (`flightjax ...`)
 os.environ["JAX_COMPILATION_CACHE_DIR"] = SESSION_CACHE  # library code in subprocesses
 jax.config.update("jax_compilation_cache_dir", SESSION_CACHE)
+# store every program, not only those over JAX's default 1 s of compile: the notebooks and
+# CLI runs compile many small programs again in each fresh interpreter
+os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
 
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_platforms", "cpu")

@@ -14,6 +14,7 @@ program (observed: up to 1.1e-15 m/s in v_w after 50 steps), so that case, and e
 comparison across different chunk layouts, is checked to 1e-12 relative in float64.
 """
 
+import functools
 import os
 import pathlib
 import re
@@ -119,11 +120,17 @@ def test_batched_derivative_matches_state_derivative(name, fleet):
     def ref_one(a, s, ci, w):
         return fj.state_derivative(a, a.mass_properties(), s, ci, w)
 
-    ref = jax.vmap(ref_one, in_axes=(0 if fleet else None, 0, 0, 0))(acs, states, c1, wind)
-    prep = bk.prepare(acs, 1, fleet, jnp.ones(()))
-    fr = bk.frames(prep, jnp.stack([c1.elevator, c1.aileron, c1.rudder, c1.flaps]))
-    d = bk.derivative(prep, bk.to_lanes(states, 1),
-                      (c1.throttle, c1.prop_speed_target, c1.prop_feather), wind.T, fr)
+    ref = jax.jit(jax.vmap(ref_one, in_axes=(0 if fleet else None, 0, 0, 0)))(
+        acs, states, c1, wind)
+
+    @jax.jit  # one compiled program each (op-by-op dispatch of the kernel is slow)
+    def batched(acs, states, c1, wind, one):
+        prep = bk.prepare(acs, 1, fleet, one)
+        fr = bk.frames(prep, jnp.stack([c1.elevator, c1.aileron, c1.rudder, c1.flaps]))
+        return bk.derivative(prep, bk.to_lanes(states, 1),
+                             (c1.throttle, c1.prop_speed_target, c1.prop_feather), wind.T, fr)
+
+    d = batched(acs, states, c1, wind, jnp.ones(()))
     _assert_close(jax.tree.map(lambda x: jnp.moveaxis(x, -1, 0), d), ref, what=name)
 
 
@@ -135,16 +142,20 @@ def test_batched_derivative_shared_frames_and_single_aircraft():
     states = _states(ac, 16, rng)
     c = fj.Controls(throttle=0.6, elevator=-0.2, aileron=0.1, rudder=0.05, flaps=0.3)
     mp = ac.mass_properties()
-    ref = jax.vmap(lambda s: fj.state_derivative(ac, mp, s, c, jnp.zeros(3)))(states)
+    ref = jax.jit(jax.vmap(lambda s: fj.state_derivative(ac, mp, s, c, jnp.zeros(3))))(states)
     u = jnp.stack([c.elevator, c.aileron, c.rudder, c.flaps])
-    prep = bk.prepare(ac, 1, False, jnp.ones(()))
-    d = bk.derivative(prep, bk.to_lanes(states, 1), (c.throttle, 0.0, 0.0), jnp.zeros(3),
-                      bk.frames(prep, u))
+
+    @functools.partial(jax.jit, static_argnums=2)
+    def batched(s, one, n_lanes):
+        prep = bk.prepare(ac, n_lanes, False, one)
+        return bk.derivative(prep, s, (c.throttle, 0.0, 0.0), jnp.zeros(3),
+                             bk.frames(prep, u))
+
+    d = batched(bk.to_lanes(states, 1), jnp.ones(()), 1)
     _assert_close(jax.tree.map(lambda x: jnp.moveaxis(x, -1, 0), d), ref, what="shared")
-    prep0 = bk.prepare(ac, 0, False, jnp.ones(()))
     for i in (0, 2, 7):
         s = jax.tree.map(lambda x, i=i: x[i], states)
-        d0 = bk.derivative(prep0, s, (c.throttle, 0.0, 0.0), jnp.zeros(3), bk.frames(prep0, u))
+        d0 = batched(s, jnp.ones(()), 0)
         _assert_close(d0, jax.tree.map(lambda x, i=i: x[i], ref), what=f"single {i}")
 
 

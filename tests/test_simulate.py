@@ -83,7 +83,7 @@ def test_check_grads_one_step():
         out = fj.step(a, s, 0.05)
         return out.q_wb, out.omega_b, out.p_w
 
-    check_grads(f, (ac.masses, ac.mass_positions_b, s0.omega_b, s0.v_w), order=2,
+    check_grads(jax.jit(f), (ac.masses, ac.mass_positions_b, s0.omega_b, s0.v_w), order=2,
                 modes=("fwd", "rev"))
 
 
