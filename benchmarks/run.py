@@ -1,7 +1,7 @@
 """flightjax speed and scale, measured side by side in one run.
 
-    python benchmarks/run.py                 # ~5 min on 2 cores; writes docs/performance.md
-    python benchmarks/run.py --quick         # ~1.5 min, smaller sizes (a smoke run)
+    python benchmarks/run.py                 # ~4-5 min on 2 cores; writes docs/performance.md
+    python benchmarks/run.py --quick         # ~3 min, smaller sizes (a smoke run)
 
 Every section runs in its own fresh interpreter (so that the device count can differ and
 the peak memory of one does not spill into the next); the parent collects the JSON each
@@ -564,11 +564,14 @@ LIMITS = """\
   approximations on the CPU costing tens of FLOP-equivalents each that XLA does not count
   as FLOP: the counted FLOP rate understates the work done.
 - **One aircraft (batch 1).** A single aircraft has its 20 surfaces as the only vector
-  lanes; each RK4 step is a chain of small dependent operations, and XLA:CPU's per-op
-  overhead inside the compiled loop, not arithmetic, sets the rate ({ns:.3g} steps/s).
-- **Gradients.** Reverse mode through the scan stores (or, with `checkpoint_every`,
-  recomputes) every stage's intermediates; the backward pass of the lanes-last kernel does
-  roughly three times the forward's arithmetic plus the rematerialised forward.
+  lanes; each RK4 step is a chain of small dependent operations, and (an inference from
+  the counts, not a profile) XLA:CPU's per-op overhead inside the compiled loop, not
+  arithmetic, sets the rate ({ns:.3g} steps/s).
+- **Gradients.** Each RK4 stage is rematerialised under reverse mode (and, with
+  `checkpoint_every`, each segment too), so the backward pass recomputes the forward once
+  or twice on top of the transposed kernel; that is what keeps the gradient's compile time
+  and memory small. Without the per-stage remat (unrolled stages) the ratio was 2.9x but
+  the gradient took 22-35 s to compile.
 """
 
 SCALING_OUT = """\
