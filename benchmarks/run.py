@@ -587,6 +587,7 @@ Across hosts, start the same script in every process with JAX's own runtime; the
 spans every process's devices and each process passes the same (host) inputs:
 
     import jax, flightjax as fj
+    jax.config.update("jax_cpu_collectives_implementation", "gloo")   # CPU hosts only
     jax.distributed.initialize(coordinator_address="host0:1234", num_processes=N,
                                process_id=RANK)            # before anything else touches JAX
     traj = fj.simulate_batch(aircraft, states, dt, n_steps, controls)   # a global array
@@ -595,7 +596,10 @@ spans every process's devices and each process passes the same (host) inputs:
 
 The same code runs on GPU or TPU hosts (one device per accelerator). The tests run the
 sharded paths on 4 XLA host devices (`tests/test_parallel.py`) and check them against one
-device: bitwise for a shared aircraft, to 1e-12 relative otherwise, and the fit to rounding.
+device: bitwise for a shared aircraft, to 1e-12 relative otherwise, and the fit to rounding;
+and they start two processes with `jax.distributed` on this host (one device each, CPU
+collectives over gloo, exactly the code above) whose gathered rollout equals the
+one-process result to 1e-12.
 """
 
 

@@ -375,3 +375,66 @@ def test_flightjax_cpu_devices_environment_variable_sets_the_device_count():
                          env=env, timeout=120)
     assert out.returncode != 0 and "FLIGHTJAX_CPU_DEVICES: must be an integer, got 'two'" \
         in out.stderr
+
+
+_MULTIPROCESS = textwrap.dedent("""
+    import sys
+    import jax
+    rank, port, out = int(sys.argv[1]), sys.argv[2], sys.argv[3]
+    jax.config.update("jax_cpu_collectives_implementation", "gloo")
+    jax.distributed.initialize(coordinator_address=f"localhost:{port}", num_processes=2,
+                               process_id=rank)
+    jax.config.update("jax_enable_x64", True)
+    import jax.numpy as jnp, numpy as np, equinox as eqx
+    from jax.experimental import multihost_utils
+    import flightjax as fj
+    assert jax.process_count() == 2 and len(jax.devices()) == 2, jax.devices()
+    ac = fj.load_aircraft(sys.argv[4]).aircraft
+    r = fj.trim(ac, 55.0, 1000.0)
+    dv = jnp.asarray(np.random.default_rng(0).normal(size=(8, 3)))
+    states = jax.vmap(lambda d: eqx.tree_at(lambda s: s.v_w, r.state, r.state.v_w + d))(dv)
+    traj = fj.simulate_batch(ac, states, 0.01, 20, controls=r.controls)
+    # each process holds its half of the batch; gather the global array on every host
+    assert len(traj.p_w.addressable_shards) == 1
+    full = multihost_utils.process_allgather(traj, tiled=True)
+    if rank == 0:
+        np.savez(out, **{k: np.asarray(getattr(full, k)) for k in ("p_w", "v_w", "q_wb")})
+    print("ok", rank)
+""")
+
+
+def test_two_processes_with_jax_distributed_equal_one_process(tmp_path):
+    """The multi-host path: two processes (jax.distributed, CPU collectives over gloo), one
+    device each, the batch sharded across them; the gathered result equals this process's
+    single-device rollout."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("localhost", 0))
+        port = str(s.getsockname()[1])
+    env = dict(os.environ, JAX_PLATFORMS="cpu")
+    env.pop("XLA_FLAGS", None)
+    env.pop("FLIGHTJAX_CPU_DEVICES", None)
+    cfg = str(ROOT / "configs" / "c172.toml")
+    procs = [subprocess.Popen([sys.executable, "-c", _MULTIPROCESS, str(rank), port,
+                               str(tmp_path / "traj.npz"), cfg], env=env, cwd=ROOT,
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for rank in (0, 1)]
+    try:
+        outs = [p.communicate(timeout=300) for p in procs]
+    finally:  # a hung peer must not outlive the test
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+    for rank, (p, (stdout, stderr)) in enumerate(zip(procs, outs, strict=True)):
+        assert p.returncode == 0, stderr[-3000:]
+        assert stdout.strip().endswith(f"ok {rank}")
+    ac = _config("c172")
+    r = fj.trim(ac, 55.0, 1000.0)
+    dv = jnp.asarray(np.random.default_rng(0).normal(size=(8, 3)))
+    states = jax.vmap(lambda d: eqx.tree_at(lambda s: s.v_w, r.state, r.state.v_w + d))(dv)
+    one = fj.simulate_batch(ac, states, 0.01, 20, controls=r.controls, devices=1)
+    got = np.load(tmp_path / "traj.npz")
+    for k in ("p_w", "v_w", "q_wb"):
+        np.testing.assert_allclose(got[k], np.asarray(getattr(one, k)), rtol=1e-12,
+                                   atol=1e-12 * np.abs(np.asarray(getattr(one, k))).max())
