@@ -122,10 +122,12 @@ def work_forward(batches, aircraft_steps, reference_max_batch):
         row["fast_steps_per_s"] = B * n_steps / row["fast_s"]
         if B <= reference_max_batch:
             ref_steps = max(120, n_steps // 4 // 10 * 10)
-            sim = jax.jit(jax.vmap(lambda s: fj.simulate(ac, s, DT, ref_steps, tr.controls)))
-            if B == 1:
+            if B == 1:  # one aircraft: simulate itself, no vmap
                 sim = jax.jit(lambda s: fj.simulate(ac, jax.tree.map(lambda x: x[0], s), DT,
                                                     ref_steps, tr.controls))
+            else:
+                sim = jax.jit(jax.vmap(lambda s: fj.simulate(ac, s, DT, ref_steps,
+                                                             tr.controls)))
             jax.block_until_ready(sim(s0))
             read_compile()
             row["ref_s"] = _best(lambda: jax.block_until_ready(sim(s0)))
@@ -229,10 +231,7 @@ def work_gradient(batch, horizons, ratio_horizon, save_every):
     ac, tr, s0 = _setup(batch)
     out = {"batch": batch, "rows": [], "save_every": save_every}
 
-    def make(n_steps, K):
-        ref = fj.simulate_batch(ac, s0, DT, n_steps, tr.controls, save_every=save_every)
-        target = jax.tree.map(lambda x: x + 0.01, (ref.p_w, ref.v_w, ref.omega_b))
-
+    def make(n_steps, K, target):
         def loss(scale):
             a = eqx.tree_at(lambda a: (a.surfaces.c0, a.surfaces.cz), ac,
                             (ac.surfaces.c0 * scale[0], ac.surfaces.cz * scale[1]))
@@ -245,18 +244,18 @@ def work_gradient(batch, horizons, ratio_horizon, save_every):
 
     x0 = jnp.ones(2, s0.v_w.dtype)
     for n_steps in horizons:
+        ref = fj.simulate_batch(ac, s0, DT, n_steps, tr.controls, save_every=save_every)
+        target = jax.tree.map(lambda x: x + 0.01, (ref.p_w, ref.v_w, ref.omega_b))
         K_sqrt = 2 ** round(math.log2(math.sqrt(n_steps)))
         for K in (None, K_sqrt):
-            loss = make(n_steps, K)
-            fwd = jax.jit(loss)
-            grad = jax.jit(jax.value_and_grad(loss))
+            loss = make(n_steps, K, target)
+            # each program compiled once: timed, then run and asked for its memory
             read_compile()
-            jax.block_until_ready(fwd(x0))
+            fwd = jax.jit(loss).lower(x0).compile()
             c_fwd = read_compile()
-            jax.block_until_ready(grad(x0))
+            grad = jax.jit(jax.value_and_grad(loss)).lower(x0).compile()
             c_grad = read_compile()
-            mem_f = fwd.lower(x0).compile().memory_analysis()
-            mem_g = grad.lower(x0).compile().memory_analysis()
+            mem_f, mem_g = fwd.memory_analysis(), grad.memory_analysis()
             row = {"n_steps": n_steps, "checkpoint_every": K,
                    "fwd_compile_s": c_fwd, "grad_compile_s": c_grad,
                    "fwd_temp_bytes": int(mem_f.temp_size_in_bytes),
@@ -460,8 +459,8 @@ def _report(res, args, wall):
     w("")
     w(f"Output-error loss (mean squared error of position, velocity and rates against a "
       f"reference trajectory, sampled every {gr['save_every']} steps, "
-      f"{120 / gr['save_every']:.1f} Hz) of {gr['batch']} aircraft, gradient w.r.t. two coefficient "
-      "scales (every surface's `c0` and `cz`), `jax.value_and_grad` of "
+      f"{120 / gr['save_every']:.1f} Hz) of {gr['batch']} aircraft, gradient w.r.t. two "
+      "coefficient scales (every surface's `c0` and `cz`), `jax.value_and_grad` of "
       "`simulate_batch(..., checkpoint_every=K)`.")
     w("")
     w("| steps | K (remat segment) | forward, s | value and gradient, s | ratio | "

@@ -247,11 +247,35 @@ def _total(x):
     return out
 
 
+# The surface frames K (3, 6, n_s) map the body twist w (6, *L) to the air velocities
+# u = K w (3, n_s, *L), and the forces F (3, n_s, *L) back to the body loads K^T F (6, *L).
+# The two products are each other's transposes, so each one's VJP is the other plus an
+# outer product for K. Written out (custom VJPs) so that every operand keeps the lanes as
+# its minor axis: JAX's own transpose of the einsums asks for lanes-major transposes of
+# the cotangents, which XLA:CPU computes with the lanes as the major loop axis, several
+# times slower.
+
+
+def _K_times(K, w):
+    """``u[j, s] = sum_k K[j, k, s] w[k]``."""
+    return jnp.einsum("jks,k...->js...", K, w)
+
+
+def _K_transpose_times(K, F):
+    """``G[k] = sum_{j, s} K[j, k, s] F[j, s]``."""
+    return jnp.einsum("jks,js...->k...", K, F)
+
+
+def _outer(a, b):
+    """``dK[j, k, s] = sum_lanes a[j, s] b[k]``: the cotangent of `K` in either product."""
+    return jnp.einsum("js...,k...->jks", a, b)
+
+
 @jax.custom_vjp
 def _twist_to_air(K, w):
-    """``u_j[s] = sum_k K[j, k, s] w[k]``: ``(3, 6, n_s) x (6, *L) -> 3 x (n_s, *L)``, one
-    matrix product over the batch."""
-    u = jnp.einsum("jks,k...->js...", K, w)
+    """``u = K w``: ``(3, 6, n_s) x (6, *L) -> 3 x (n_s, *L)``, one matrix product over
+    the batch."""
+    u = _K_times(K, w)
     return u[0], u[1], u[2]
 
 
@@ -260,12 +284,9 @@ def _twist_to_air_fwd(K, w):
 
 
 def _twist_to_air_bwd(res, u_bar):
-    # Both products keep the lanes as the minor axis of every operand. (JAX's own transpose
-    # of the einsum asks for the lanes-major transpose of u_bar, which XLA:CPU then computes
-    # with the lanes as the major axis of the loop: several times slower.)
     K, w = res
     u_bar = jnp.stack(u_bar)
-    return (jnp.einsum("js...,k...->jks", u_bar, w), jnp.einsum("jks,js...->k...", K, u_bar))
+    return _outer(u_bar, w), _K_transpose_times(K, u_bar)
 
 
 _twist_to_air.defvjp(_twist_to_air_fwd, _twist_to_air_bwd)
@@ -273,9 +294,9 @@ _twist_to_air.defvjp(_twist_to_air_fwd, _twist_to_air_bwd)
 
 @jax.custom_vjp
 def _air_to_loads(K, F):
-    """``G_k = sum_{j, s} K[j, k, s] F[j, s]``: ``(3, 6, n_s) x (3, n_s, *L) -> 6 x (*L)``,
-    one matrix product over the batch."""
-    G = jnp.einsum("jks,js...->k...", K, F)
+    """``G = K^T F``: ``(3, 6, n_s) x (3, n_s, *L) -> 6 x (*L)``, one matrix product over
+    the batch."""
+    G = _K_transpose_times(K, F)
     return tuple(G[k] for k in range(6))
 
 
@@ -286,7 +307,7 @@ def _air_to_loads_fwd(K, F):
 def _air_to_loads_bwd(res, G_bar):
     K, F = res
     G_bar = jnp.stack(G_bar)
-    return jnp.einsum("js...,k...->jks", F, G_bar), jnp.einsum("jks,k...->js...", K, G_bar)
+    return _outer(F, G_bar), _K_times(K, G_bar)
 
 
 _air_to_loads.defvjp(_air_to_loads_fwd, _air_to_loads_bwd)

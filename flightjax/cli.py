@@ -322,16 +322,16 @@ def cmd_fit(args) -> int:
 
     from .config import save_aircraft
     from .data_io import load_flight
-    from .fit import IdentifiabilityWarning, fit
+    from .fit import DEFAULT_STEPS, IdentifiabilityWarning, fit
 
     checkpoint, resume = _fit_checkpoint(args)
     cfg = _load(args.config, args.x64)
     flights = [load_flight(p) for p in args.data]
     start = time.perf_counter()
+    total = args.steps or DEFAULT_STEPS[args.optimizer]
 
     def progress(i, loss, gnorm):
         end = "\n" if not sys.stderr.isatty() else "\r"
-        total = args.steps or (40 if args.optimizer == "lm" else 2000)
         print(f"fit [{i:4d}/{total}] loss {loss:.6g}  |grad| {gnorm:.3g}  "
               f"({time.perf_counter() - start:.0f} s)", end=end, file=sys.stderr, flush=True)
 

@@ -43,7 +43,11 @@ from .simulate import simulate
 from .state import State
 
 __all__ = ["FitResult", "Problem", "IdentifiabilityWarning", "make_problem", "fit",
-           "lm_solve", "covariance", "DEFAULT_WEIGHTS"]
+           "lm_solve", "covariance", "DEFAULT_WEIGHTS", "DEFAULT_STEPS"]
+
+#: Iterations of :func:`fit` when `steps` is not given, per optimizer (an optax
+#: transformation counts as ``"adam"``).
+DEFAULT_STEPS = {"lm": 40, "adam": 2000}
 
 #: Noise levels (1 sigma) used to weight each channel's residuals by default.
 DEFAULT_WEIGHTS = {
@@ -162,8 +166,8 @@ class Problem(NamedTuple):
     - `n_local`: nuisance parameters per segment (output error: the segment's initial
       state offsets; 0 for equation error); `n_segments`.
     - `segment_residuals(theta, local, segment)`: residuals of one segment (output error).
-    - `sharding`: None, or ``(mesh, partition_spec)`` of the data when :func:`fit` splits
-      them over several devices.
+    - `sharding`: None, or the :class:`jax.sharding.Mesh` over whose ``"batch"`` axis
+      :func:`fit` splits the segments.
     """
 
     space: ParameterSpace
@@ -474,33 +478,26 @@ def _sharded(problem: Problem, devices) -> Problem:
     mesh = batch_mesh(devices)
     if mesh.devices.size == 1 or not problem.n_local:
         return problem
-    spec = P("batch")
     inner = problem.residuals
 
     def residuals(theta, local, arr):
-        return inner(theta, *_constrain((mesh, spec), local, arr))
+        return inner(theta, *_constrain(mesh, local, arr))
 
     arrays = jax.tree.map(lambda x: jax.device_put(x, NamedSharding(mesh, P())),
                           problem.arrays)
-    return problem._replace(residuals=residuals, arrays=arrays, sharding=(mesh, spec))
+    return problem._replace(residuals=residuals, arrays=arrays, sharding=mesh)
 
 
-def _constrain(sharding, local, arrays):
-    """Apply :func:`_sharded`'s constraint (``(mesh, spec)``) to the nuisance parameters
-    and the data."""
+def _constrain(mesh, local, arrays):
+    """The nuisance parameters ``(S, k)`` and every per-segment data array ``(S, ...)``
+    split along the segment axis over `mesh` (:func:`_sharded`); unchanged for None."""
+    if mesh is None:
+        return local, arrays
     from jax.sharding import NamedSharding
     from jax.sharding import PartitionSpec as P
 
-    if sharding is None:
-        return local, arrays
-    mesh, spec = sharding
-
-    def constrain(x, spec):
-        if jnp.ndim(x) < len(spec) or jnp.shape(x)[len(spec) - 1] == 0:
-            return x
-        return jax.lax.with_sharding_constraint(x, NamedSharding(mesh, spec))
-
-    return constrain(local, P("batch")), jax.tree.map(lambda x: constrain(x, spec), arrays)
+    split = NamedSharding(mesh, P("batch"))
+    return jax.tree.map(lambda x: jax.lax.with_sharding_constraint(x, split), (local, arrays))
 
 
 def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
@@ -562,7 +559,7 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
     info = None  # information matrix and residual sum of squares at `best`
     history: list[float] = []
     if optimizer == "lm":
-        steps = 40 if steps is None else steps
+        steps = DEFAULT_STEPS["lm"] if steps is None else steps
         run = jax.jit(lambda th, loc, lam, arr: lm_solve(problem, th, loc, arr, chunk, lam))
         lam = jnp.asarray(1e-3, theta.dtype)
         done = 0
@@ -606,7 +603,7 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
     else:
         import optax
 
-        steps = 2000 if steps is None else steps
+        steps = DEFAULT_STEPS["adam"] if steps is None else steps
         opt = optax.adam(1e-2) if optimizer == "adam" else optimizer
         params = (theta, local)
         state = opt.init(params)

@@ -206,8 +206,9 @@ def _rollout_lanes(aircraft, batched_ac, y0, dt, ctrl, wind, one, *, n_lanes, n_
             return bk.derivative(prep, y, (c[0], c[5], c[6]), w, fr)
 
         if not n_lanes:
-            # one aircraft (its surfaces are the only lanes): the unrolled stages run
-            # faster than a loop over them (measured: docs/performance.md)
+            # one aircraft (its surfaces are the only lanes): the unrolled stages ran
+            # faster than a loop over them (1.05e5 vs 8.6e4 steps/s, benchmarks/run.py
+            # forward section at batch 1, A/B on 2026-12-13)
             return bk.renormalize(rk4_step(f, y, dt))
         return bk.renormalize(rk4_step_looped(f, y, dt, remat=True))
 
