@@ -13,7 +13,12 @@ import jax
 # scripts the tests start as subprocesses) is loaded, not recompiled, the next time. The
 # determinism test takes its fresh interpreters off the cache (it checks compilation too);
 # the cache's own test passes its own --cache-dir.
-SESSION_CACHE = tempfile.mkdtemp(prefix="flightjax-test-cache-")
+# With pytest-xdist the controller makes the directory and its workers share it (they
+# inherit the environment), so a program one worker compiled is loaded by the other.
+_OWNS_CACHE = "FLIGHTJAX_TEST_SESSION_CACHE" not in os.environ
+if _OWNS_CACHE:
+    os.environ["FLIGHTJAX_TEST_SESSION_CACHE"] = tempfile.mkdtemp(prefix="flightjax-test-cache-")
+SESSION_CACHE = os.environ["FLIGHTJAX_TEST_SESSION_CACHE"]
 os.environ.pop("FLIGHTJAX_NO_CACHE", None)
 os.environ["FLIGHTJAX_CACHE_DIR"] = SESSION_CACHE       # the CLI (`flightjax ...`)
 os.environ["JAX_COMPILATION_CACHE_DIR"] = SESSION_CACHE  # library code in subprocesses
@@ -27,6 +32,19 @@ jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_platforms", "cpu")
 
 
+def _merge_counts(into, counts):
+    for name, n in counts.items():
+        into[name] = into.get(name, 0) + int(n)
+
+
+def pytest_testnodedown(node, error):
+    """pytest-xdist (controller): add up the counts a worker recorded."""
+    from tests.helpers import RELIABILITY_COUNTS
+
+    counts = getattr(node, "workeroutput", {}).get("reliability_counts", {})
+    _merge_counts(RELIABILITY_COUNTS, counts)
+
+
 def pytest_terminal_summary(terminalreporter):
     """Print the reliability counts (docs/reliability.md) that the tests recorded."""
     from tests.helpers import RELIABILITY_COUNTS
@@ -38,4 +56,10 @@ def pytest_terminal_summary(terminalreporter):
 
 
 def pytest_sessionfinish(session, exitstatus):
-    shutil.rmtree(SESSION_CACHE, ignore_errors=True)
+    workeroutput = getattr(session.config, "workeroutput", None)
+    if workeroutput is not None:  # a pytest-xdist worker: hand the counts to the controller
+        from tests.helpers import RELIABILITY_COUNTS
+
+        workeroutput["reliability_counts"] = dict(RELIABILITY_COUNTS)
+    if _OWNS_CACHE:
+        shutil.rmtree(SESSION_CACHE, ignore_errors=True)
