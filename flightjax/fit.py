@@ -21,6 +21,9 @@ parameter whose relative standard error is large is reported as not identifiable
 
 from __future__ import annotations
 
+import collections
+import functools
+import hashlib
 import math
 import warnings
 from collections.abc import Callable, Sequence
@@ -253,16 +256,28 @@ def make_problem(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
     for k, v in w.items():
         if not (isinstance(v, int | float) and v > 0 and math.isfinite(v)):
             raise InputError(f"weights.{k}: must be a positive number, got {v!r}")
-    space = ParameterSpace(aircraft, fit)
     flights = _flights(data)
     arrays, dt = _flight_arrays(flights, aircraft, dt, method)
     stacked = jax.tree.map(lambda *x: jnp.asarray(np.stack(x)), *arrays)
     F, n = stacked["p_w"].shape[:2]
-    n_prop = aircraft.n_propellers
     sig = {k: float(v) for k, v in w.items()}
+    L = max(1, int(round(segment_seconds / dt)))
+    # The residual functions close over everything but the data; made once per aircraft
+    # (by value), selection, method, dt, segment length and weights, so that a second fit
+    # of the same model to other data runs the programs compiled for the first.
+    key = _model_key(aircraft, fit, method, dt, L, sig)
+    made = _RESIDUAL_FUNCTIONS.get(key) if key is not None else None
+    if made is None:
+        made = _residual_functions(ParameterSpace(aircraft, fit), method, dt, L, sig)
+        if key is not None:
+            _RESIDUAL_FUNCTIONS[key] = made
+            while len(_RESIDUAL_FUNCTIONS) > _MAX_CACHED_MODELS:
+                _RESIDUAL_FUNCTIONS.popitem(last=False)
+    else:
+        _RESIDUAL_FUNCTIONS.move_to_end(key)
+    space, residuals, segment_residuals = made
 
     if method == "output_error":
-        L = max(1, int(round(segment_seconds / dt)))
         S = (n - 1) // L
         if S < 1:
             raise InputError(f"data: {n} samples at dt = {dt:g} s is shorter than one "
@@ -274,7 +289,49 @@ def make_problem(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
             return y.reshape((y.shape[0] * y.shape[1],) + y.shape[2:])  # works for 0 columns
 
         arrays = {k: seg(v) for k, v in stacked.items()}
-        n_local = 12 + n_prop
+        n_local = 12 + aircraft.n_propellers
+        n_seg = F * S
+        locals0 = jnp.zeros((n_seg, n_local))
+        n_res = int(jax.eval_shape(residuals, space.initial(), locals0, arrays).shape[0])
+        return Problem(space, residuals, arrays, method, n_res, n_local, n_seg,
+                       segment_residuals)
+    arrays = stacked
+    locals0 = jnp.zeros((0, 0))
+    n_res = int(jax.eval_shape(residuals, space.initial(), locals0, arrays).shape[0])
+    return Problem(space, residuals, arrays, method, n_res)
+
+
+#: Residual functions of the models fitted recently (:func:`make_problem`), by
+#: :func:`_model_key`; at most this many are kept.
+_MAX_CACHED_MODELS = 16
+_RESIDUAL_FUNCTIONS: collections.OrderedDict = collections.OrderedDict()
+#: How many times :func:`lm_solve` has been traced (for recompile tests).
+TRACE_COUNTS: collections.Counter = collections.Counter()
+
+
+def _model_key(aircraft, fit, method, dt, L, sig):
+    """A hashable key of everything the residual functions capture: the aircraft's
+    structure and every leaf's bytes, the selections, method, dt, segment length,
+    weights and the float width. None if the aircraft holds tracers (no caching)."""
+    leaves, treedef = jax.tree.flatten(aircraft)
+    h = hashlib.sha256()
+    for x in leaves:
+        try:
+            a = np.asarray(x)
+        except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError):
+            return None  # make_problem under a transformation: nothing to reuse
+        h.update(f"{a.shape}{a.dtype.str}".encode())
+        h.update(np.ascontiguousarray(a).tobytes())
+    sels = tuple(repr(Param(x) if isinstance(x, str) else x) for x in fit)
+    return (treedef, h.hexdigest(), sels, method, float(dt), L, tuple(sorted(sig.items())),
+            bool(jax.config.jax_enable_x64))
+
+
+def _residual_functions(space: ParameterSpace, method, dt, L, sig):
+    """``(space, residuals, segment_residuals)`` of :func:`make_problem` (the second is
+    None for equation error)."""
+    n_prop = space.aircraft.n_propellers
+    if method == "output_error":
         init_sigma = jnp.asarray([sig["p_w"]] * 3 + [sig["v_w"]] * 3 + [2 * sig["q_wb"]] * 3
                                  + [sig["omega_b"]] * 3 + [sig["prop_omega"]] * n_prop)
 
@@ -305,11 +362,7 @@ def make_problem(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
             r = jax.vmap(segment_residuals, in_axes=(None, 0, 0))(theta, local, arr)
             return jnp.concatenate([r.reshape(-1), space.prior_residuals(theta)])
 
-        n_seg = F * S
-        locals0 = jnp.zeros((n_seg, n_local))
-        n_res = int(jax.eval_shape(residuals, space.initial(), locals0, arrays).shape[0])
-        return Problem(space, residuals, arrays, method, n_res, n_local, n_seg,
-                       segment_residuals)
+        return space, residuals, segment_residuals
 
     def residuals(theta, local, arr):
         del local  # equation error has no nuisance parameters
@@ -329,10 +382,7 @@ def make_problem(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
                                     arr["omega_dot_b"])
         return jnp.concatenate([r.reshape(-1), space.prior_residuals(theta)])
 
-    arrays = stacked
-    locals0 = jnp.zeros((0, 0))
-    n_res = int(jax.eval_shape(residuals, space.initial(), locals0, arrays).shape[0])
-    return Problem(space, residuals, arrays, method, n_res)
+    return space, residuals, None
 
 
 def _normal_equations(problem: Problem, theta, local, arrays):
@@ -391,6 +441,7 @@ def lm_solve(problem: Problem, theta0, local0, arrays, n_iter: int, lam0: float 
     the starting loss (``"loss0"``) and the gradient norm at the result (``"grad_norm"``).
     """
 
+    TRACE_COUNTS["lm_solve"] += 1
     # The carry holds the normal equations at the current point, and each iteration
     # evaluates them once, at the candidate (residuals and Jacobian together), so the
     # compiled program holds a single copy of the Jacobian. The first iteration's "step"
@@ -478,14 +529,64 @@ def _sharded(problem: Problem, devices) -> Problem:
     mesh = batch_mesh(devices)
     if mesh.devices.size == 1 or not problem.n_local:
         return problem
-    inner = problem.residuals
-
-    def residuals(theta, local, arr):
-        return inner(theta, *_constrain(mesh, local, arr))
-
+    residuals = _sharded_residuals(problem.residuals, mesh)
     arrays = jax.tree.map(lambda x: jax.device_put(x, NamedSharding(mesh, P())),
                           problem.arrays)
     return problem._replace(residuals=residuals, arrays=arrays, sharding=mesh)
+
+
+@functools.lru_cache(maxsize=_MAX_CACHED_MODELS)
+def _sharded_residuals(inner, mesh):
+    """`inner` with its segments constrained to `mesh` (one function per pair, so that
+    the compiled sharded solver is reused)."""
+    def residuals(theta, local, arr):
+        return inner(theta, *_constrain(mesh, local, arr))
+
+    return residuals
+
+
+# The compiled programs of fit, one per model (the problem without its data: its space
+# and residual functions are shared by the fits of one model, see make_problem) and
+# static setting; new data of the same shapes reuse them.
+
+
+@functools.lru_cache(maxsize=_MAX_CACHED_MODELS)
+def _lm_program(model: Problem, n_iter: int):
+    return jax.jit(lambda th, loc, lam, arr: lm_solve(model, th, loc, arr, n_iter, lam))
+
+
+@functools.lru_cache(maxsize=_MAX_CACHED_MODELS)
+def _loss_program(model: Problem):
+    return jax.jit(lambda th, loc, arr: 0.5 * jnp.sum(model.residuals(th, loc, arr) ** 2)
+                   / model.n_residuals)
+
+
+@functools.lru_cache(maxsize=_MAX_CACHED_MODELS)
+def _adam_program(model: Problem, opt, chunk: int):
+    import optax
+
+    loss = _loss_program(model)
+
+    @jax.jit
+    def run(params, st, arr):
+        def body(c, _):
+            params, st = c
+            value, g = jax.value_and_grad(lambda pr: loss(*pr, arr))(params)
+            upd, st = opt.update(g, st, params)
+            gn = jnp.sqrt(sum(jnp.sum(x**2) for x in jax.tree.leaves(g)))
+            return (optax.apply_updates(params, upd), st), (value, gn)
+
+        (params, st), (losses, gn) = jax.lax.scan(body, (params, st), None, length=chunk)
+        return params, st, losses, gn
+
+    return run
+
+
+@functools.lru_cache(maxsize=1)
+def _default_adam():
+    import optax
+
+    return optax.adam(1e-2)
 
 
 def _constrain(mesh, local, arrays):
@@ -533,9 +634,11 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
     - `resume`: such a state (its trees as lists of leaves, as
       :meth:`~flightjax.checkpoint.FitCheckpointer.load` returns it) to continue from; the
       continued fit gives bit for bit the result of an uninterrupted one.
-    - `devices`: None (all of :func:`jax.devices`), an int (the first that many) or a
-      sequence of devices. With more than one, an output-error fit splits its segments
-      over them inside the compiled solver: each segment's rollout, Jacobian and normal
+    - `devices`: None (one device), an int (the first that many of :func:`jax.devices`)
+      or a sequence of devices; None is one device, because a fit has few segments
+      (splitting them over host devices measured slower: ``docs/performance.md``). With
+      more than one, an output-error fit splits its segments over them inside the
+      compiled solver: each segment's rollout, Jacobian and normal
       equations are computed where its data lie, and only the ``(p, p)`` sums travel.
       Same result as one device to rounding. (Equation error, one derivative evaluation
       per sample, runs on one device.)
@@ -546,21 +649,19 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
     """
     problem = make_problem(aircraft, data, fit, method=method, dt=dt,
                            segment_seconds=segment_seconds, weights=weights)
-    problem = _sharded(problem, devices)
+    if devices is not None:
+        problem = _sharded(problem, devices)
     space = problem.space
+    model = problem._replace(arrays=None)  # hashable: the key of the compiled programs
     theta = space.initial() if theta0 is None else jnp.asarray(theta0)
     local = problem.initial_locals()
     n_res = problem.n_residuals
-
-    def loss(th, loc, arr):
-        return 0.5 * jnp.sum(problem.residuals(th, loc, arr) ** 2) / n_res
-
     status, message = "max_iterations", ""
     info = None  # information matrix and residual sum of squares at `best`
     history: list[float] = []
     if optimizer == "lm":
         steps = DEFAULT_STEPS["lm"] if steps is None else steps
-        run = jax.jit(lambda th, loc, lam, arr: lm_solve(problem, th, loc, arr, chunk, lam))
+        run = _lm_program(model, chunk)
         lam = jnp.asarray(1e-3, theta.dtype)
         done = 0
         if resume is not None:  # --- resume (flightjax.checkpoint) ---
@@ -601,24 +702,14 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
                             "trees": {"theta": theta, "local": local, "lam": lam,
                                       "best_theta": best[1], "best_local": best[2]}})
     else:
-        import optax
-
         steps = DEFAULT_STEPS["adam"] if steps is None else steps
-        opt = optax.adam(1e-2) if optimizer == "adam" else optimizer
+        opt = _default_adam() if optimizer == "adam" else optimizer
         params = (theta, local)
         state = opt.init(params)
-
-        @jax.jit
-        def run(params, st, arr):
-            def body(c, _):
-                params, st = c
-                value, g = jax.value_and_grad(lambda pr: loss(*pr, arr))(params)
-                upd, st = opt.update(g, st, params)
-                gn = jnp.sqrt(sum(jnp.sum(x**2) for x in jax.tree.leaves(g)))
-                return (optax.apply_updates(params, upd), st), (value, gn)
-
-            (params, st), (losses, gn) = jax.lax.scan(body, (params, st), None, length=chunk)
-            return params, st, losses, gn
+        try:
+            run = _adam_program(model, opt, chunk)
+        except TypeError:  # an optimizer that cannot be hashed: compiled for this fit only
+            run = _adam_program.__wrapped__(model, opt, chunk)
 
         done = 0
         if resume is not None:  # --- resume (flightjax.checkpoint) ---
@@ -628,7 +719,7 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
             done, history = int(resume["iteration"]), list(resume["history"])
             best = (float(resume["best_loss"]), r["best_theta"], r["best_local"])
         else:
-            history.append(float(jax.jit(loss)(theta, local, problem.arrays)))
+            history.append(float(_loss_program(model)(theta, local, problem.arrays)))
             best = (history[0], theta, local)
         if not math.isfinite(history[0]):
             raise InputError("fit: the loss is not finite at the starting point; check the "
@@ -659,8 +750,8 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
     else:
         message = f"stopped after {len(history) - 1} iterations (steps limit)"
     if info is None:  # a zero-iteration call gives the information matrix at the result
-        _, _, _, _, info = jax.jit(lambda th, loc, arr: lm_solve(problem, th, loc, arr, 0))(
-            theta, local, problem.arrays)
+        _, _, _, _, info = _lm_program(model, 0)(theta, local, jnp.asarray(1e-3, theta.dtype),
+                                                 problem.arrays)
     cov = covariance(problem, **info)
     se_theta = np.sqrt(np.maximum(np.diag(cov), 0.0))
     corr = cov / np.outer(se_theta, se_theta)

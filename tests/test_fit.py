@@ -231,3 +231,34 @@ def test_output_error_problem_for_an_aircraft_without_propellers():
                          mn.doublet("elevator", 0.1, 0.5, 1.0), 4.0, 0.02)
     pb = make_problem(cfg.aircraft, d, ["wing*.c0"])
     assert pb.n_segments == 2 and pb.n_local == 12
+
+
+def test_a_second_fit_of_the_same_model_reuses_the_compiled_solver(c172, stall_data):
+    """Fits of one model (aircraft by value, selection, method, dt, weights) to other data
+    of the same length run the programs compiled for the first; anything that changes the
+    model makes new ones, so a changed aircraft is never fitted with a stale program."""
+    from flightjax.fit import _RESIDUAL_FUNCTIONS, TRACE_COUNTS
+
+    ac, r = c172
+    d1, d2 = stall_data.crop(0.0, 4.0), stall_data.crop(4.0, 8.0)
+    d2 = d2.replace(t=d2.t - d2.t[0])
+    sel = ["wing*.c0", "wing*.cz"]
+    first = fit(ac, d1, sel, steps=5, weights=WEIGHTS)
+    traces = TRACE_COUNTS["lm_solve"]
+    again = fit(ac, d2, sel, steps=5, weights=WEIGHTS)
+    assert TRACE_COUNTS["lm_solve"] == traces  # no retrace, no recompile
+    # the same as building everything afresh (same program, so bit for bit)
+    _RESIDUAL_FUNCTIONS.clear()
+    fresh = fit(ac, d2, sel, steps=5, weights=WEIGHTS)
+    assert TRACE_COUNTS["lm_solve"] > traces
+    np.testing.assert_array_equal(again.theta, fresh.theta)
+    assert again.loss_history == fresh.loss_history
+    assert not np.array_equal(again.theta, first.theta)  # other data: another result
+    # an aircraft changed by value is another model: its own start and its own result
+    other = eqx.tree_at(lambda a: a.surfaces.c0, ac, ac.surfaces.c0 * 1.1)
+    moved = fit(other, d2, sel, steps=5, weights=WEIGHTS)
+    np.testing.assert_allclose(moved.initial[0], 1.1 * again.initial[0], rtol=1e-12)
+    assert moved.loss_history[0] != again.loss_history[0]
+    # and so is another weighting
+    reweighted = fit(ac, d2, sel, steps=5, weights={**WEIGHTS, "p_w": 2.0})
+    assert reweighted.loss_history[0] != again.loss_history[0]
