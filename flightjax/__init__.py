@@ -55,6 +55,7 @@ from .mass import MassProperties as MassProperties
 from .mass import mass_properties as mass_properties
 from .oscillation import fit_damped_oscillation as fit_damped_oscillation
 from .oscillation import phugoid_fit as phugoid_fit
+from .parallel import configure_cpu_devices as configure_cpu_devices
 from .parallel import polar_batch as polar_batch
 from .parallel import simulate_batch as simulate_batch
 from .parameters import Param as Param
@@ -90,9 +91,9 @@ from .twin import synthetic_flight as synthetic_flight
 
 __version__ = "0.1.0"
 
-# FLIGHTJAX_CPU_DEVICES=N: split batched entry points over N host devices (one XLA thread
-# pool each; see docs/performance.md). Must take effect before JAX starts its backends.
-if __import__("os").environ.get("FLIGHTJAX_CPU_DEVICES", "").strip():
-    from .parallel import configure_cpu_devices as _configure_cpu_devices
+# One CPU device per core (or FLIGHTJAX_CPU_DEVICES=N) for the batched entry points, unless
+# the count was chosen already or JAX has started; see parallel.default_cpu_devices and
+# docs/performance.md. Must take effect before JAX starts its backends.
+from .parallel import default_cpu_devices as _default_cpu_devices  # noqa: E402
 
-    _configure_cpu_devices()
+_default_cpu_devices()

@@ -18,11 +18,14 @@ arrays that every process passes, and the result is a global array, which
 :func:`jax.experimental.multihost_utils.process_allgather` brings back to each host.
 
 CPU devices: XLA:CPU splits every loop over all cores of the process (intra-op threads),
-which for this workload costs more in synchronisation than it gains. Several host devices
-(``--xla_force_host_platform_device_count`` / ``jax_num_cpu_devices``) or one process per
-core do better; :func:`configure_cpu_devices` (or the environment variable
-``FLIGHTJAX_CPU_DEVICES``, read when :mod:`flightjax` is imported) sets the number of host
-devices before JAX starts. Measured figures: ``docs/performance.md``.
+which for this workload costs more in synchronisation than it gains; one host device per
+core does better (2.7x on 2 cores at batch 4096, ``docs/performance.md``). So on import
+:mod:`flightjax` asks JAX for one CPU device per usable core (:func:`default_cpu_devices`)
+unless the number was chosen already (``FLIGHTJAX_CPU_DEVICES``, ``jax_num_cpu_devices``,
+``--xla_force_host_platform_device_count``) or JAX has started; and ``devices=None`` in
+:func:`simulate_batch` takes as many devices as keep :data:`MIN_AIRCRAFT_PER_DEVICE`
+aircraft on each (smaller batches lose more to the split than they gain).
+``FLIGHTJAX_CPU_DEVICES=1`` keeps JAX's single CPU device.
 """
 
 from __future__ import annotations
@@ -46,10 +49,15 @@ from .integrator import rk4_step, rk4_step_looped
 from .state import State
 
 __all__ = ["simulate_batch", "polar_batch", "batch_mesh", "configure_cpu_devices",
-           "DEFAULT_CHUNK", "TRACE_COUNTS"]
+           "default_cpu_devices", "usable_cores", "DEFAULT_CHUNK", "MIN_AIRCRAFT_PER_DEVICE",
+           "TRACE_COUNTS"]
 
 #: Aircraft per chunk on one device (the lanes of one compiled rollout).
 DEFAULT_CHUNK = 512
+#: ``devices=None``: split a batch over at most ``B // MIN_AIRCRAFT_PER_DEVICE`` devices.
+#: Measured on 2 cores (``docs/performance.md``): 8 aircraft per device ran 20 % slower
+#: than one device, 12 per device 1.4x faster, 32 per device 2.2x.
+MIN_AIRCRAFT_PER_DEVICE = 12
 #: How many times each compiled entry point has been traced (for recompile tests).
 TRACE_COUNTS: collections.Counter = collections.Counter()
 
@@ -58,24 +66,36 @@ _CONTROL_FIELDS = ("throttle", "elevator", "aileron", "rudder", "flaps", "prop_s
 _STATE_FIELDS = ("p_w", "v_w", "q_wb", "omega_b", "prop_omega", "prop_pitch")
 
 
+def usable_cores() -> int:
+    """The number of cores this process may run on (its CPU affinity)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
 def configure_cpu_devices(n: int | None = None) -> int:
     """Ask JAX for `n` CPU ("host") devices; call before JAX runs anything.
 
-    **Arguments:** `n`: number of devices; None reads ``FLIGHTJAX_CPU_DEVICES`` (unset or
-    empty: leave JAX's default of one device).
+    **Arguments:** `n`: number of devices (a scalar int); None reads
+    ``FLIGHTJAX_CPU_DEVICES`` (unset or empty: one per usable core, :func:`usable_cores`).
 
-    **Returns:** the number of CPU devices JAX will use. Raises :class:`InputError` if JAX
+    **Returns:** the number of CPU devices JAX will use (a scalar int). Raises :class:`InputError` if JAX
     has already started with a different number (the setting can only be made before).
     """
     if n is None:
         env = os.environ.get("FLIGHTJAX_CPU_DEVICES", "").strip()
         if not env:
-            return jax.config.jax_num_cpu_devices if jax.config.jax_num_cpu_devices > 0 else 1
-        try:
-            n = int(env)
-        except ValueError:
-            raise InputError(f"FLIGHTJAX_CPU_DEVICES: must be an integer, got {env!r}") from None
-    if not isinstance(n, int) or n < 1:
+            n = usable_cores()
+        else:
+            try:
+                n = int(env)
+            except ValueError:
+                raise InputError(f"FLIGHTJAX_CPU_DEVICES: must be an integer, got {env!r}"
+                                 ) from None
+            if n < 1:
+                raise InputError(f"FLIGHTJAX_CPU_DEVICES: must be >= 1, got {env!r}")
+    if not isinstance(n, int) or isinstance(n, bool) or n < 1:
         raise InputError(f"n: must be a positive integer, got {n!r}")
     from jax._src import xla_bridge
 
@@ -90,11 +110,35 @@ def configure_cpu_devices(n: int | None = None) -> int:
     return n
 
 
-def batch_mesh(devices=None) -> Mesh:
-    """A one-axis mesh named ``"batch"`` over `devices`: None (all of :func:`jax.devices`,
-    every process's), an int (the first that many) or a sequence of devices."""
+def default_cpu_devices() -> int | None:
+    """What :mod:`flightjax` does on import: ``FLIGHTJAX_CPU_DEVICES`` if set (an error if
+    it cannot take effect); else, unless the CPU device count was chosen already
+    (``jax_num_cpu_devices``, ``--xla_force_host_platform_device_count`` in ``XLA_FLAGS``)
+    or JAX has started, one CPU device per usable core.
+
+    **Returns:** the number of CPU devices set, or None where it was left as it was.
+    """
+    if os.environ.get("FLIGHTJAX_CPU_DEVICES", "").strip():
+        return configure_cpu_devices()
+    from jax._src import xla_bridge
+
+    if (jax.config.jax_num_cpu_devices > 0
+            or "xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", "")
+            or xla_bridge.backends_are_initialized()):
+        return None
+    return configure_cpu_devices(usable_cores())
+
+
+def batch_mesh(devices=None, n_batch: int | None = None) -> Mesh:
+    """A one-axis mesh named ``"batch"`` over `devices`: an int (the first that many of
+    :func:`jax.devices`), a sequence of devices, or None: every device of every process
+    under :mod:`jax.distributed`; on one process the first
+    ``min(n_devices, n_batch // MIN_AIRCRAFT_PER_DEVICE)`` (at least one; all of them
+    when `n_batch` is None)."""
     if devices is None:
         devs = jax.devices()
+        if n_batch is not None and jax.process_count() == 1:
+            devs = devs[:max(1, min(len(devs), n_batch // MIN_AIRCRAFT_PER_DEVICE))]
     elif isinstance(devices, int | np.integer):
         all_devs = jax.devices()
         if not 1 <= devices <= len(all_devs):
@@ -332,8 +376,11 @@ def simulate_batch(aircraft: Aircraft, states: State, dt, n_steps: int,
       aircraft, ``(B, n_steps)`` per aircraft and step; default all zero.
     - `wind_w`: m/s, world axes, broadcastable to ``(B, n_steps, 3)``: ``(3,)``,
       ``(n_steps, 3)``, ``(B, 1, 3)`` or ``(B, n_steps, 3)``; default still air.
-    - `devices`: None (all of :func:`jax.devices`), an int (the first that many) or a
-      sequence of devices; the batch is sharded over them.
+    - `devices`: an int (the first that many of :func:`jax.devices`) or a sequence of
+      devices; the batch is sharded over them. None: every device under
+      :mod:`jax.distributed`; on one process as many devices as keep
+      :data:`MIN_AIRCRAFT_PER_DEVICE` aircraft on each (see :func:`batch_mesh`; on import
+      :mod:`flightjax` makes one CPU device per core, :func:`default_cpu_devices`).
     - `chunk`: aircraft per chunk on each device (default :data:`DEFAULT_CHUNK`).
     - `save_every`: record every `save_every`-th state (must divide `n_steps`).
     - `checkpoint_every`: for reverse-mode gradients over long rollouts: rematerialise in
@@ -379,7 +426,7 @@ def simulate_batch(aircraft: Aircraft, states: State, dt, n_steps: int,
     ctrl = _controls_2d(controls, B, n_steps, dtype)
     wind = _wind_3d(wind_w, B, n_steps, dtype)
 
-    mesh = batch_mesh(devices)
+    mesh = batch_mesh(devices, B)
     n_dev = mesh.devices.size
     n_lanes, n_chunks, c, B_pad = _layout(B, n_dev, chunk)
     ctrl_batched = tuple(x.shape[0] == B and B > 1 for x in ctrl)
@@ -409,15 +456,20 @@ def polar_batch(surfaces, alpha, beta=0.0, *, batch_ndim: int = 1, devices=None,
     over devices (padded to a multiple of the device count).
 
     **Arguments:** as :func:`flightjax.polar` (`batch_ndim` >= 1), plus `devices` as
-    :func:`simulate_batch`. `cg_b` and `control_inputs` may be per configuration
-    (``(*batch, 3)``, ``(*batch, 4)``) or shared.
+    :func:`simulate_batch` except that None is every device (one configuration is already
+    ``n_alpha * n_beta * n_surfaces`` surface evaluations). `cg_b` and `control_inputs`
+    may be per configuration (``(*batch, 3)``, ``(*batch, 4)``) or shared.
+
+    Compiled once per device set, shapes and `batch_ndim`: new values do not retrace.
 
     **Returns:** the :class:`flightjax.Polar` of :func:`flightjax.polar`.
     """
     from . import sweep
 
-    if not isinstance(batch_ndim, int) or batch_ndim < 1:
+    if not isinstance(batch_ndim, int) or isinstance(batch_ndim, bool) or batch_ndim < 1:
         raise InputError(f"batch_ndim: must be >= 1 for a sharded sweep, got {batch_ndim!r}")
+    alpha, beta, cg_b, controls, refs = sweep.polar_inputs(surfaces, alpha, beta,
+                                                           batch_ndim=batch_ndim, **kwargs)
     mesh = batch_mesh(devices)
     n_dev = mesh.devices.size
     n = surfaces.batch_shape[0]
@@ -426,23 +478,32 @@ def polar_batch(surfaces, alpha, beta=0.0, *, batch_ndim: int = 1, devices=None,
     def pad(x):
         return _pad(x, n, n_pad)
 
-    batch = surfaces.batch_shape[:batch_ndim]
-    per_config = {}
-    for key, width in (("cg_b", 3), ("control_inputs", 4)):
-        v = kwargs.pop(key, None)
-        if v is not None and jnp.ndim(v) > 1:
-            per_config[key] = pad(jnp.broadcast_to(jnp.asarray(v), batch + (width,)))
-        elif v is not None:
-            kwargs[key] = v
+    cg_batched, ctl_batched = cg_b.ndim > 1, controls.ndim > 1
+    fn = _compiled_polar(tuple(mesh.devices.flat), batch_ndim, cg_batched, ctl_batched)
+    args = (jax.tree.map(pad, surfaces), alpha, beta, pad(cg_b) if cg_batched else cg_b,
+            pad(controls) if ctl_batched else controls, refs)
+    specs = (P("batch"), P(), P(), P("batch") if cg_batched else P(),
+             P("batch") if ctl_batched else P(), P())
+    args = jax.tree.map(lambda s, sub: jax.tree.map(lambda x: _put(x, mesh, s), sub),
+                        specs, args, is_leaf=lambda x: isinstance(x, P))
+    curves = fn(*args)
+    return sweep.Polar(alpha, beta, *(v[:n] for v in curves))
 
-    def local(s, extra):
-        return sweep.polar(s, alpha, beta, batch_ndim=batch_ndim, **extra, **kwargs)
 
-    f = jax.shard_map(lambda s, extra: tuple(local(s, extra)[2:]), mesh=mesh,
-                      in_specs=(P("batch"), P("batch")), out_specs=P("batch"))
-    s_pad = jax.tree.map(pad, surfaces)
-    s_pad = jax.tree.map(lambda x: _put(x, mesh, P("batch")), s_pad)
-    extra = {k: _put(v, mesh, P("batch")) for k, v in per_config.items()}
-    curves = jax.jit(f)(s_pad, extra)
-    return sweep.Polar(as_array("alpha", alpha, (None,)), as_array("beta", beta),
-                       *(v[:n] for v in curves))
+@functools.lru_cache(maxsize=32)
+def _compiled_polar(mesh_devices, batch_ndim, cg_batched, ctl_batched):
+    """The compiled sharded sweep: compiled once per mesh, shapes and `batch_ndim`; new
+    values of the angles, coefficients and references do not retrace."""
+    from . import sweep
+
+    mesh = Mesh(np.array(mesh_devices), ("batch",))
+
+    def local(s, alpha, beta, cg_b, controls, refs):
+        TRACE_COUNTS["polar_batch"] += 1
+        return sweep._polar_jit(s, alpha, beta, cg_b, controls, refs, batch_ndim=batch_ndim)
+
+    batch = P("batch")
+    f = jax.shard_map(local, mesh=mesh, out_specs=batch,
+                      in_specs=(batch, P(), P(), batch if cg_batched else P(),
+                                batch if ctl_batched else P(), P()))
+    return jax.jit(f)

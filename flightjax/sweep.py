@@ -157,6 +157,18 @@ def polar(
     Compiled once per combination of shapes and `batch_ndim`; new values do not retrace.
     Differentiable w.r.t. every argument except `batch_ndim`.
     """
+    args = polar_inputs(surfaces, alpha, beta, batch_ndim=batch_ndim, cg_b=cg_b,
+                        ref_area=ref_area, ref_chord=ref_chord, ref_span=ref_span,
+                        control_inputs=control_inputs, airspeed=airspeed, density=density)
+    curves = _polar_jit(surfaces, *args, batch_ndim=batch_ndim)
+    return Polar(args[0], args[1], *curves)
+
+
+def polar_inputs(surfaces, alpha, beta=0.0, *, batch_ndim=0, cg_b=None, ref_area=1.0,
+                 ref_chord=1.0, ref_span=1.0, control_inputs=None, airspeed=1.0, density=1.0):
+    """The arguments of :func:`polar`, checked (an :class:`InputError` naming the field)
+    and as arrays: ``(alpha, beta, cg_b, control_inputs, (ref_area, ref_chord, ref_span,
+    airspeed, density))``."""
     dt = val.float_dtype()
     alpha = val.as_array("alpha", alpha, (None,))
     beta = val.as_array("beta", beta)
@@ -178,8 +190,7 @@ def polar(
         x = val.as_array(label, x, ())
         val.require_positive(label, x)
         refs.append(x)
-    curves = _polar_jit(surfaces, alpha, beta, cg_b, controls, tuple(refs), batch_ndim=batch_ndim)
-    return Polar(alpha, beta, *curves)
+    return alpha, beta, cg_b, controls, tuple(refs)
 
 
 def polar_summary(curves: Polar, *, slope_range=np.deg2rad(2.0)) -> PolarSummary:

@@ -228,6 +228,29 @@ def test_no_retrace_for_new_values():
     assert parallel.TRACE_COUNTS["simulate_batch"] == n
 
 
+def test_polar_batch_equals_polar_and_does_not_retrace_for_new_values():
+    ac = _config("uav")
+    s = jax.vmap(lambda p: eqx.tree_at(lambda s: s.stall_peak, ac.surfaces,
+                                       ac.surfaces.stall_peak * p))(jnp.linspace(0.8, 1.2, 5))
+    alpha = jnp.radians(jnp.linspace(-10.0, 30.0, 21))
+    cg = ac.mass_properties().cg_b
+    fj.polar_batch(s, alpha, cg_b=cg, ref_area=2.0)
+    n = parallel.TRACE_COUNTS["polar_batch"]
+    cg5 = cg + jnp.linspace(-0.1, 0.1, 5)[:, None] * jnp.array([1.0, 0.0, 0.0])
+    for kw in (dict(cg_b=cg, ref_area=3.0), dict(cg_b=cg5, ref_area=3.0)):
+        pb = fj.polar_batch(s, alpha + 0.01, 0.05, **kw)
+        p1 = fj.polar(s, alpha + 0.01, 0.05, batch_ndim=1, **kw)
+        for k in ("CL", "CD", "Cm", "CY", "Cl", "Cn"):
+            np.testing.assert_allclose(getattr(pb, k), getattr(p1, k), rtol=1e-12, atol=1e-14)
+    assert parallel.TRACE_COUNTS["polar_batch"] == n + 1  # only for the per-config cg_b
+    with pytest.raises(fj.InputError, match="ref_area: must be > 0"):
+        fj.polar_batch(s, alpha, ref_area=-1.0)
+    with pytest.raises(fj.InputError, match="alpha"):
+        fj.polar_batch(s, alpha.at[3].set(jnp.nan))
+    with pytest.raises(fj.InputError, match="batch_ndim: must be >= 1"):
+        fj.polar_batch(s, alpha, batch_ndim=0)
+
+
 @pytest.mark.parametrize("kwargs,match", [
     (dict(n_steps=0), "n_steps: must be a positive integer"),
     (dict(save_every=3), r"save_every: must divide n_steps \(10\)"),
@@ -280,6 +303,13 @@ _SHARDED = textwrap.dedent("""
                 assert np.array_equal(x, y), k
             np.testing.assert_allclose(x, y, rtol=1e-12, atol=1e-12 * np.abs(y).max())
             np.testing.assert_allclose(x, z, rtol=1e-12, atol=1e-12 * np.abs(z).max())
+    # devices=None: as many devices as keep MIN_AIRCRAFT_PER_DEVICE aircraft on each
+    from flightjax.parallel import MIN_AIRCRAFT_PER_DEVICE as M, batch_mesh
+    assert [batch_mesh(None, b).devices.size for b in (1, M - 1, M, 2 * M, 3 * M + 1, 100 * M)
+            ] == [1, 1, 1, 2, 3, 4]
+    assert batch_mesh().devices.size == 4
+    default = fj.simulate_batch(ac, states, 0.01, n, controls=r.controls)
+    assert len(default.p_w.sharding.device_set) == 4
     # an odd batch is padded to the devices and cut back
     odd = fj.simulate_batch(ac, jax.tree.map(lambda x: x[:13], states), 0.01, n,
                             controls=r.controls, devices=4)
@@ -362,19 +392,47 @@ def test_cache_can_be_disabled(tmp_path, monkeypatch):
     assert not cache.cache_disabled()
 
 
-def test_flightjax_cpu_devices_environment_variable_sets_the_device_count():
-    code = "import flightjax, jax; print(len(jax.devices()))"
-    env = dict(os.environ, JAX_PLATFORMS="cpu", FLIGHTJAX_CPU_DEVICES="3")
-    env.pop("XLA_FLAGS", None)
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         env=env, timeout=120)
+def _cpu_devices_in_fresh_interpreter(env_update, code="import flightjax, jax"):
+    env = dict(os.environ, JAX_PLATFORMS="cpu")
+    for k in ("XLA_FLAGS", "FLIGHTJAX_CPU_DEVICES"):
+        env.pop(k, None)
+    env.update(env_update)
+    return subprocess.run([sys.executable, "-c", code + "; print(len(jax.devices()))"],
+                          capture_output=True, text=True, env=env, timeout=120)
+
+
+@pytest.mark.parametrize("env, code, expect", [
+    # the default: one CPU device per usable core
+    ({}, None, str(len(os.sched_getaffinity(0)))),
+    ({"FLIGHTJAX_CPU_DEVICES": "3"}, None, "3"),
+    ({"FLIGHTJAX_CPU_DEVICES": "1"}, None, "1"),
+    # a count chosen already is kept
+    ({"XLA_FLAGS": "--xla_force_host_platform_device_count=3"}, None, "3"),
+    # JAX started before flightjax was imported: too late to change, left as it is
+    ({}, "import jax; jax.numpy.ones(1).block_until_ready(); import flightjax", "1"),
+])
+def test_cpu_device_count_on_import(env, code, expect):
+    out = _cpu_devices_in_fresh_interpreter(env, *([code] if code else []))
     assert out.returncode == 0, out.stderr[-2000:]
-    assert out.stdout.strip() == "3"
-    env["FLIGHTJAX_CPU_DEVICES"] = "two"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         env=env, timeout=120)
+    assert out.stdout.strip() == expect
+
+
+def test_flightjax_cpu_devices_environment_variable_errors(monkeypatch):
+    out = _cpu_devices_in_fresh_interpreter({"FLIGHTJAX_CPU_DEVICES": "two"})
     assert out.returncode != 0 and "FLIGHTJAX_CPU_DEVICES: must be an integer, got 'two'" \
         in out.stderr
+    # checked before JAX is asked anything, so in this (started) process too
+    monkeypatch.setenv("FLIGHTJAX_CPU_DEVICES", "0")
+    with pytest.raises(fj.InputError, match="FLIGHTJAX_CPU_DEVICES: must be >= 1, got '0'"):
+        fj.configure_cpu_devices()
+    with pytest.raises(fj.InputError, match="n: must be a positive integer, got True"):
+        fj.configure_cpu_devices(True)
+    # JAX has started here: asking for another count is an error naming the way to do it
+    monkeypatch.delenv("FLIGHTJAX_CPU_DEVICES")
+    have = len(jax.devices("cpu"))
+    assert fj.configure_cpu_devices(have) == have
+    with pytest.raises(fj.InputError, match=f"set FLIGHTJAX_CPU_DEVICES={have + 1}"):
+        fj.configure_cpu_devices(have + 1)
 
 
 _MULTIPROCESS = textwrap.dedent("""
@@ -414,7 +472,7 @@ def test_two_processes_with_jax_distributed_equal_one_process(tmp_path):
         port = str(s.getsockname()[1])
     env = dict(os.environ, JAX_PLATFORMS="cpu")
     env.pop("XLA_FLAGS", None)
-    env.pop("FLIGHTJAX_CPU_DEVICES", None)
+    env["FLIGHTJAX_CPU_DEVICES"] = "1"  # one device per process (the default: one per core)
     cfg = str(ROOT / "configs" / "c172.toml")
     procs = [subprocess.Popen([sys.executable, "-c", _MULTIPROCESS, str(rank), port,
                                str(tmp_path / "traj.npz"), cfg], env=env, cwd=ROOT,
