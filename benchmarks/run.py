@@ -107,7 +107,8 @@ def work_forward(batches, aircraft_steps, reference_max_batch):
     for B in batches:
         n_steps = max(120, min(6000, int(aircraft_steps / B) // 10 * 10))
         ac, tr, s0 = _setup(B)
-        row = {"batch": B, "n_steps": n_steps}
+        row = {"batch": B, "n_steps": n_steps,
+               "devices": fj.parallel.batch_mesh(None, B).devices.size}
 
         def fast():
             return jax.block_until_ready(
@@ -155,6 +156,37 @@ def work_devices(batch, n_steps):
     t = _best(fast)
     return {"devices": len(jax.devices()), "batch": batch, "n_steps": n_steps, "s": t,
             "steps_per_s": batch * n_steps / t}
+
+
+def work_fit_devices(seconds, steps):
+    """An output-error fit (float64) of a synthetic `seconds` flight on one device and
+    split over all devices of this process: wall time of a first and a second call, and
+    the compile time in each."""
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    import flightjax as fj
+    from flightjax import manoeuvres as mn
+    from flightjax.fit import make_problem
+    from flightjax.twin import synthetic_flight
+
+    read_compile = _compile_timer()
+    ac = fj.load_aircraft(CONFIG).aircraft
+    tr = fj.trim(ac, 55.0, 1000.0)
+    data = synthetic_flight(ac, tr.state, tr.controls,
+                            mn.input_3211("elevator", 0.1, 1.0, 0.7), seconds, 0.02,
+                            key=jax.random.PRNGKey(3))
+    sel = ["wing*.c0", "wing*.cz", "htail*.c0"]
+    out = {"seconds": seconds, "steps": steps, "devices": len(jax.devices()),
+           "segments": make_problem(ac, data, sel).n_segments}
+    for label, dev in (("one", None), ("all", len(jax.devices()))):
+        for call in ("first", "second"):
+            read_compile()
+            t = time.perf_counter()
+            fj.fit(ac, data, sel, steps=steps, devices=dev)
+            out[f"{label}_{call}_s"] = time.perf_counter() - t
+            out[f"{label}_{call}_compile_s"] = read_compile()
+    return out
 
 
 def _flops_of(fn, *args):
@@ -293,9 +325,12 @@ def work_sweep(n_configs, n_alpha):
     f = jax.jit(lambda b: fj.polar(b, alpha, batch_ndim=1))
     jax.block_until_ready(f(batch))
     t = _best(lambda: jax.block_until_ready(f(batch)))
+    jax.block_until_ready(fj.polar_batch(batch, alpha).CL)
+    t_sharded = _best(lambda: jax.block_until_ready(fj.polar_batch(batch, alpha).CL))
     evals = n_configs * ac.n_surfaces * n_alpha
     return {"n_configs": n_configs, "n_surfaces": ac.n_surfaces, "n_alpha": n_alpha,
-            "s": t, "surface_evals_per_s": evals / t}
+            "s": t, "surface_evals_per_s": evals / t, "devices": len(jax.devices()),
+            "sharded_s": t_sharded, "sharded_evals_per_s": evals / t_sharded}
 
 
 def work_jsbsim(n_steps, n_instances):
@@ -310,16 +345,146 @@ def work_jsbsim(n_steps, n_instances):
     return r
 
 
+_HLO_LINE = re.compile(r"^\s*(?:ROOT\s+)?%?([\w.\-]+)\s*=\s*(.*)$")
+_TABLE_ROW = re.compile(r"^(\d+)\s+(.*)$")
+_CONTROL = ("while", "call", "conditional")
+
+
+def _hlo_sources(dump_dir):
+    """``{instruction name: (opcode, "module.py:function")}`` for the largest optimised
+    module XLA dumped (the rollout), read from its text dump: each instruction's
+    ``stack_frame_id`` points into the module's tables of stack frames, file locations,
+    file and function names; the innermost frame is the physics code that made the op."""
+    files = sorted(pathlib.Path(dump_dir).glob("*after_optimizations.txt"),
+                   key=lambda p: p.stat().st_size)
+    tables = {"FileNames": {}, "FunctionNames": {}, "FileLocations": {}, "StackFrames": {}}
+    table, instructions = None, {}
+    for line in files[-1].read_text().splitlines():
+        if line.strip() in tables:
+            table = tables[line.strip()]
+            continue
+        row = _TABLE_ROW.match(line) if table is not None else None
+        if row:
+            table[int(row.group(1))] = row.group(2)
+            continue
+        table = None
+        m = _HLO_LINE.match(line)
+        if m:
+            name, rhs = m.groups()
+            op = re.search(r"\b([a-z][\w\-]*)\(", rhs)
+            frame = re.search(r"stack_frame_id=(\d+)", rhs)
+            instructions[name] = (op.group(1) if op else "?",
+                                  int(frame.group(1)) if frame else None)
+
+    def field(text, key):
+        return int(re.search(key + r"=(\d+)", text).group(1))
+
+    def where(frame_id):
+        if frame_id is None or frame_id not in tables["StackFrames"]:
+            return "?"
+        loc = tables["FileLocations"][field(tables["StackFrames"][frame_id],
+                                            "file_location_id")]
+        path = tables["FileNames"][field(loc, "file_name_id")].strip('"')
+        func = tables["FunctionNames"][field(loc, "function_name_id")].strip('"')
+        return f"{pathlib.Path(path).name}:{func}"
+
+    return {name: (op, where(frame)) for name, (op, frame) in instructions.items()}
+
+
+def _thunk_events(trace_dir, names):
+    """The XLA:CPU thunk executions in a perfetto trace written by :mod:`jax.profiler`:
+    ``[(name, start_us, duration_us)]`` of the events named after HLO instructions."""
+    import gzip
+
+    path = next(pathlib.Path(trace_dir).rglob("perfetto_trace.json.gz"))
+    data = json.loads(gzip.open(path).read())
+    events = data["traceEvents"] if isinstance(data, dict) else data
+    return [(e["name"], e["ts"], e.get("dur", 0.0)) for e in events
+            if e.get("ph") == "X" and e.get("name") in names]
+
+
+def _covered(events):
+    """Length of the union of the intervals ``[ts, ts + dur)`` of `events` (microseconds)."""
+    total, end = 0.0, -float("inf")
+    for _, ts, d in sorted(events, key=lambda e: e[1]):
+        if ts + d > end:
+            total += ts + d - max(ts, end)
+            end = ts + d
+    return total
+
+
+def work_profile(batches, n_steps, dump_dir):
+    """A :mod:`jax.profiler` trace of one compiled ``simulate_batch`` call per batch size:
+    where the time goes, by XLA:CPU thunk (fused kernel) and by the source line of the
+    physics each kernel came from, and how much of the wall time lies between kernels
+    (the runtime's per-kernel dispatch)."""
+    import collections
+    import shutil
+
+    import jax
+
+    import flightjax as fj
+
+    rows = []
+    for B in batches:
+        shutil.rmtree(dump_dir, ignore_errors=True)
+        ac, tr, s0 = _setup(B)
+        steps = n_steps if B > 1 else n_steps * 20
+
+        def run():
+            return jax.block_until_ready(
+                fj.simulate_batch(ac, s0, DT, steps, tr.controls, save_every=10))
+
+        run()
+        wall = _best(run)
+        hlo = _hlo_sources(dump_dir)
+        with tempfile.TemporaryDirectory() as tmp:
+            with jax.profiler.trace(tmp, create_perfetto_trace=True):
+                t = time.perf_counter()
+                run()
+                traced_wall = time.perf_counter() - t
+            events = _thunk_events(tmp, set(hlo))
+        leaf = [(n, ts, d) for n, ts, d in events if hlo[n][0] not in _CONTROL]
+        busy = _covered(leaf) * 1e-6   # kernels may run concurrently: their union
+        by_src, by_op = collections.Counter(), collections.Counter()
+        for n, _, d in leaf:
+            op, src = hlo[n]
+            by_src[src] += d * 1e-6
+            by_op[op if op != "fusion" else "fusion (" + n.rsplit(".", 1)[0] + ")"] += d * 1e-6
+        span = (max(ts + d for _, ts, d in leaf) - min(ts for _, ts, _ in leaf)) * 1e-6
+        rows.append({
+            "batch": B, "n_steps": steps, "chunk": fj.parallel.DEFAULT_CHUNK, "wall_s": wall,
+            "traced_wall_s": traced_wall,
+            "loop_span_s": span, "kernel_s": busy,
+            "kernels_per_step": len(leaf) / steps,
+            "mean_kernel_us": 1e6 * busy / max(len(leaf), 1),
+            "gap_per_kernel_us": 1e6 * (span - busy) / max(len(leaf), 1),
+            "top_sources": [[s, t] for s, t in by_src.most_common(12)],
+            "top_ops": [[s, t] for s, t in by_op.most_common(12)],
+        })
+        r = rows[-1]
+        print(f"  profile batch {B}: {r['kernels_per_step']:.0f} kernels/step, "
+              f"{100 * busy / span:.0f} % of the loop inside kernels, mean kernel "
+              f"{r['mean_kernel_us']:.2f} us, gap {r['gap_per_kernel_us']:.2f} us",
+              file=sys.stderr, flush=True)
+    return {"rows": rows}
+
+
 WORKERS = {"forward": work_forward, "devices": work_devices, "flops": work_flops,
-           "gradient": work_gradient, "sweep": work_sweep, "jsbsim": work_jsbsim}
+           "gradient": work_gradient, "sweep": work_sweep, "jsbsim": work_jsbsim,
+           "profile": work_profile, "fit_devices": work_fit_devices}
 
 # --------------------------------------------------------------------------- parent side
 
 
-def _spawn(name, kwargs, *, devices=1):
+def _spawn(name, kwargs, *, devices=None, xla_flags=""):
+    """Run one section in a fresh interpreter. `devices`: None for flightjax's default
+    (one CPU device per core), else that many XLA host devices."""
     env = dict(os.environ, JAX_PLATFORMS="cpu", FLIGHTJAX_NO_CACHE="1")
-    env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") +
-                        f" --xla_force_host_platform_device_count={devices}").strip()
+    env.pop("FLIGHTJAX_CPU_DEVICES", None)
+    if devices is not None:
+        xla_flags += f" --xla_force_host_platform_device_count={devices}"
+    env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " " + xla_flags).strip()
     t = time.perf_counter()
     out = subprocess.run([sys.executable, __file__, "--worker", name, json.dumps(kwargs)],
                          capture_output=True, text=True, env=env, cwd=ROOT)
@@ -327,8 +492,8 @@ def _spawn(name, kwargs, *, devices=1):
                      "".join(l + "\n" for l in out.stderr.splitlines() if l.startswith("  ")))
     if out.returncode:
         raise SystemExit(f"benchmark section {name!r} failed (exit {out.returncode})")
-    print(f"[{name} ({devices} device{'s' if devices > 1 else ''}): "
-          f"{time.perf_counter() - t:.0f} s]", file=sys.stderr, flush=True)
+    label = "default devices" if devices is None else f"{devices} device(s)"
+    print(f"[{name} ({label}): {time.perf_counter() - t:.0f} s]", file=sys.stderr, flush=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -422,11 +587,16 @@ def _report(res, args, wall):
     w("")
     w("## Forward rollouts")
     w("")
-    w("| batch | steps | simulate_batch, aircraft-steps/s | vmap(simulate), aircraft-steps/s "
-      "| x JSBSim (1 instance) | compile + first call overhead, s |")
-    w("|---:|---:|---:|---:|---:|---:|")
+    w(f"`simulate_batch` with its defaults: one CPU device per core ({fw['devices']} here), "
+      "a batch split over as many of them as keep `MIN_AIRCRAFT_PER_DEVICE` aircraft on "
+      "each (column 'devices'). `jax.vmap(flightjax.simulate)` (the reference path, one "
+      "device) next to it.")
+    w("")
+    w("| batch | steps | devices | simulate_batch, aircraft-steps/s | vmap(simulate), "
+      "aircraft-steps/s | x JSBSim (1 instance) | compile, s |")
+    w("|---:|---:|---:|---:|---:|---:|---:|")
     for r in fw["rows"]:
-        w(f"| {r['batch']} | {r['n_steps']} | {r['fast_steps_per_s']:.3g} | "
+        w(f"| {r['batch']} | {r['n_steps']} | {r['devices']} | {r['fast_steps_per_s']:.3g} | "
           f"{_fmt(r.get('ref_steps_per_s', '-'))} | {r['fast_steps_per_s'] / single:.1f} | "
           f"{r['compile_s']:.2f} |")
     w("")
@@ -437,6 +607,34 @@ def _report(res, args, wall):
     w(f"Two devices (`--xla_force_host_platform_device_count=2`, fresh interpreter each) at "
       f"batch {one['batch']}: {one['steps_per_s']:.3g} aircraft-steps/s on one device, "
       f"{two['steps_per_s']:.3g} on two: x{speedup:.2f}.")
+    w("")
+    w("## Profile")
+    w("")
+    w("A `jax.profiler` trace of one compiled `simulate_batch` call on one device "
+      "(`--xla_force_host_platform_device_count=1`), its kernels (XLA:CPU thunks: fused "
+      "loops, matrix products, copies) attributed to the physics code that produced them "
+      "through the optimised HLO's stack frames. The trace itself slows every kernel "
+      "launch, so times inside it are inflated for short kernels; the kernel count is "
+      "exact, and 'untraced per kernel' is the untraced wall time divided by it.")
+    w("")
+    w("| batch | steps | kernels per step | untraced wall per step, us | untraced per kernel, "
+      "us | share of the traced loop inside kernels |")
+    w("|---:|---:|---:|---:|---:|---:|")
+    for r in res["profile"]["rows"]:
+        w(f"| {r['batch']} | {r['n_steps']} | {r['kernels_per_step']:.0f} | "
+          f"{1e6 * r['wall_s'] / r['n_steps']:.1f} | "
+          f"{1e6 * r['wall_s'] / (r['n_steps'] * r['kernels_per_step']):.3f} | "
+          f"{100 * r['kernel_s'] / r['loop_span_s']:.0f} % |")
+    w("")
+    for r in res["profile"]["rows"]:
+        w(f"Batch {r['batch']}, kernel time by source (share of the traced kernel time): "
+          + ", ".join(f"`{src}` {100 * t / r['kernel_s']:.0f} %"
+                      for src, t in r["top_sources"][:8]) + ".")
+        w("")
+    w("`_keep` marks a value materialised once instead of recomputed in every consumer "
+      "(the stage inputs and surface air velocities: the kernel that computes it is "
+      "attributed to it); `_K_times` / `_K_transpose_times` are the surface matrix "
+      "products (XLA runs them as YNNPACK GEMMs); `_matvec` the body-to-world rotations.")
     w("")
     w("## Cost per aircraft-step")
     w("")
@@ -477,11 +675,32 @@ def _report(res, args, wall):
       "(`compiled.memory_analysis().temp_size_in_bytes`), which is what grows with the "
       "horizon; with K = 2^round(log2(sqrt(n))) it grows like n/K + K.")
     w("")
+    ft = res["fit"]
+    w("## Fits")
+    w("")
+    w(f"`flightjax.fit`, output error, float64, 3 coefficient groups, {ft['steps']} "
+      f"Levenberg-Marquardt iterations on a synthetic {ft['seconds']:.0f} s flight "
+      f"({ft['segments']} segments), called twice (the second fit of the same model "
+      "reuses the compiled solver):")
+    w("")
+    w("| devices | first fit, s (compile) | second fit, s (compile) |")
+    w("|---|---:|---:|")
+    for label, name in (("one (the default)", "one"), (f"{ft['devices']}, segments split "
+                                                       "(`devices=`)", "all")):
+        w(f"| {label} | {ft[name + '_first_s']:.2f} ({ft[name + '_first_compile_s']:.2f}) | "
+          f"{ft[name + '_second_s']:.2f} ({ft[name + '_second_compile_s']:.2f}) |")
+    w("")
+    w("Splitting a fit pays once compiled (the sharded solver compiles about twice as "
+      "long), so `fit` stays on one device unless `devices=` asks for more.")
+    w("")
     w("## Stall sweep")
     w("")
     w(f"`flightjax.polar` of {sw['n_configs']} coefficient sets x {sw['n_surfaces']} "
       f"surfaces x {sw['n_alpha']} angles of attack in one compiled call: "
-      f"{sw['surface_evals_per_s']:.3g} surface evaluations/s ({sw['s'] * 1e3:.1f} ms).")
+      f"{sw['surface_evals_per_s']:.3g} surface evaluations/s ({sw['s'] * 1e3:.1f} ms) on "
+      f"one device; `flightjax.polar_batch`, the sets split over the {sw['devices']} "
+      f"default devices: {sw['sharded_evals_per_s']:.3g}/s ({sw['sharded_s'] * 1e3:.1f} ms, "
+      f"x{sw['s'] / sw['sharded_s']:.2f}).")
     w("")
     w("## Compilation cache")
     w("")
@@ -542,9 +761,21 @@ def _report(res, args, wall):
                     need_pct=100 * fl["flops_per_aircraft_step"] * 1e7 / 1e9 / nominal,
                     fpas=fl["flops_per_aircraft_step"],
                     tpas=fl["transcendentals_per_aircraft_step"],
-                    ns=fw["rows"][0]["fast_steps_per_s"]))
+                    ns=fw["rows"][0]["fast_steps_per_s"], **_profile_figures(res, single)))
     w(SCALING_OUT)
     return "\n".join(lines) + "\n", targets
+
+
+def _profile_figures(res, single):
+    p1, p4 = res["profile"]["rows"][0], res["profile"]["rows"][-1]
+    us1 = 1e6 * p1["wall_s"] / p1["n_steps"]
+    pk1 = us1 / p1["kernels_per_step"]
+    need1 = 1e6 / (3 * single)
+    n_chunks = max(1, p4["batch"] // p4["chunk"])
+    return {"k1": p1["kernels_per_step"], "pk1": pk1, "us1": us1, "js": single,
+            "need1": need1, "nk": need1 / pk1, "b4": p4["batch"],
+            "k4": p4["kernels_per_step"], "kc": p4["kernels_per_step"] / n_chunks,
+            "chunk": p4["chunk"], "share4": 100 * p4["kernel_s"] / p4["loop_span_s"]}
 
 
 LIMITS = """\
@@ -562,10 +793,22 @@ LIMITS = """\
   every lane (`where`, no branches), and the transcendental functions are polynomial
   approximations on the CPU costing tens of FLOP-equivalents each that XLA does not count
   as FLOP: the counted FLOP rate understates the work done.
-- **One aircraft (batch 1).** A single aircraft has its 20 surfaces as the only vector
-  lanes; each RK4 step is a chain of small dependent operations, and (an inference from
-  the counts, not a profile) XLA:CPU's per-op overhead inside the compiled loop, not
-  arithmetic, sets the rate ({ns:.3g} steps/s).
+- **One aircraft (batch 1): the number of kernels.** The profile above: one RK4 step of
+  one aircraft is {k1:.0f} kernel launches of {pk1:.2f} us each on average (untraced),
+  {us1:.1f} us a step ({ns:.3g} steps/s). The 20 surfaces are the only vector lanes, so
+  each kernel does a few dozen FLOP and the launch, not the arithmetic, is the cost. 3x
+  JSBSim ({js:.3g} steps/s) would need {need1:.1f} us a step, i.e. about
+  {nk:.0f} kernels at that cost: the step would have to be fused into a few kernels,
+  which XLA:CPU's fusion (no multi-output fusion, reductions and matrix products as
+  separate kernels) does not do for this graph.
+- **Many aircraft (batch {b4}): kernel time.** {k4:.0f} kernels per step ({kc:.0f} per
+  chunk of {chunk} lanes), {share4:.0f} % of the traced loop inside them, the rest launch
+  gaps; the largest shares are the materialised stage values and surface air velocities
+  (`_keep`), the surface force arithmetic (`_surface_loads`) and the matrix products
+  (`_K_times`, `_K_transpose_times`). No single kernel dominates: the time is spread
+  over hundreds of fused elementwise loops, each streaming a few 512-lane rows in and
+  out for a few FLOP per element. Whether those loops are bound by memory traffic or by
+  the polynomial code of the transcendentals, this profile does not resolve.
 - **Gradients.** Each RK4 stage is rematerialised under reverse mode (and, with
   `checkpoint_every`, each segment too), so the backward pass recomputes the forward once
   or twice on top of the transposed kernel; that is what keeps the gradient's compile time
@@ -576,11 +819,15 @@ LIMITS = """\
 SCALING_OUT = """\
 ## Scaling out
 
-Batched entry points (`simulate_batch`, `polar_batch`, and `fit` for output error) split
-their batch over every device JAX sees (`devices=` picks a subset), with a one-axis mesh
-named `"batch"`. On one CPU host, ask for several host devices before JAX starts:
+`simulate_batch` and `polar_batch` split their batch over the devices JAX sees, with a
+one-axis mesh named `"batch"` (`simulate_batch` over as many as keep
+`MIN_AIRCRAFT_PER_DEVICE` aircraft on each; `devices=` picks a number or a list); `fit`
+splits an output-error fit's segments when `devices=` asks for it. On a CPU host,
+importing flightjax asks JAX for one CPU device per usable core, unless the count was
+chosen already or JAX has started; to choose it yourself, before JAX starts:
 
-    FLIGHTJAX_CPU_DEVICES=2 python my_script.py          # or flightjax.configure_cpu_devices(2)
+    FLIGHTJAX_CPU_DEVICES=1 python my_script.py   # JAX's single CPU device (or =N for N)
+    # or in Python: import flightjax as fj; fj.configure_cpu_devices(4)
 
 Across hosts, start the same script in every process with JAX's own runtime; the mesh then
 spans every process's devices and each process passes the same (host) inputs:
@@ -633,6 +880,12 @@ def main(argv=None):
                                           "horizons": [256, 1024] if q else [256, 1024, 4096],
                                           "ratio_horizon": 1024, "save_every": 16})
     res["sweep"] = _spawn("sweep", {"n_configs": 64, "n_alpha": 361})
+    res["fit"] = _spawn("fit_devices", {"seconds": 10.0 if q else 20.0, "steps": 10})
+    with tempfile.TemporaryDirectory() as dump:
+        res["profile"] = _spawn("profile", {"batches": [1, 4096], "n_steps": 120,
+                                            "dump_dir": dump}, devices=1,
+                                xla_flags=f"--xla_dump_to={dump} "
+                                          "--xla_dump_hlo_module_re=per_device")
     with tempfile.TemporaryDirectory() as tmp:
         res["cli"] = [_cli_compile(pathlib.Path(tmp) / "cache", pathlib.Path(tmp) / "o.csv")
                       for _ in range(2)]
