@@ -325,12 +325,22 @@ def work_sweep(n_configs, n_alpha):
     f = jax.jit(lambda b: fj.polar(b, alpha, batch_ndim=1))
     jax.block_until_ready(f(batch))
     t = _best(lambda: jax.block_until_ready(f(batch)))
-    jax.block_until_ready(fj.polar_batch(batch, alpha).CL)
-    t_sharded = _best(lambda: jax.block_until_ready(fj.polar_batch(batch, alpha).CL))
     evals = n_configs * ac.n_surfaces * n_alpha
-    return {"n_configs": n_configs, "n_surfaces": ac.n_surfaces, "n_alpha": n_alpha,
-            "s": t, "surface_evals_per_s": evals / t, "devices": len(jax.devices()),
-            "sharded_s": t_sharded, "sharded_evals_per_s": evals / t_sharded}
+    out = {"n_configs": n_configs, "n_surfaces": ac.n_surfaces, "n_alpha": n_alpha,
+           "s": t, "surface_evals_per_s": evals / t, "devices": len(jax.devices()),
+           "split": []}
+    # polar_batch on one device and split over all of them, for a small and a large set
+    for n in (n_configs, 16 * n_configs):
+        b = jax.tree.map(lambda x: jnp.concatenate([x] * (n // n_configs)), batch)
+        row = {"n_configs": n}
+        for d in (1, len(jax.devices())):
+            def run(d=d):
+                return jax.block_until_ready(fj.polar_batch(b, alpha, devices=d).CL)
+
+            run()
+            row[f"s_{d}"] = _best(run)
+        out["split"].append(row)
+    return out
 
 
 def work_jsbsim(n_steps, n_instances):
@@ -697,10 +707,21 @@ def _report(res, args, wall):
     w("")
     w(f"`flightjax.polar` of {sw['n_configs']} coefficient sets x {sw['n_surfaces']} "
       f"surfaces x {sw['n_alpha']} angles of attack in one compiled call: "
-      f"{sw['surface_evals_per_s']:.3g} surface evaluations/s ({sw['s'] * 1e3:.1f} ms) on "
-      f"one device; `flightjax.polar_batch`, the sets split over the {sw['devices']} "
-      f"default devices: {sw['sharded_evals_per_s']:.3g}/s ({sw['sharded_s'] * 1e3:.1f} ms, "
-      f"x{sw['s'] / sw['sharded_s']:.2f}).")
+      f"{sw['surface_evals_per_s']:.3g} surface evaluations/s ({sw['s'] * 1e3:.1f} ms).")
+    w("")
+    nd = sw["devices"]
+    w(f"`flightjax.polar_batch` on one device and split over {nd} (the call includes its "
+      "input checks and the transfer to the devices):")
+    w("")
+    w(f"| sets | one device, ms | {nd} devices, ms | speed-up |")
+    w("|---:|---:|---:|---:|")
+    for r in sw["split"]:
+        w(f"| {r['n_configs']} | {1e3 * r['s_1']:.1f} | {1e3 * r[f's_{nd}']:.1f} | "
+          f"x{r['s_1'] / r[f's_{nd}']:.2f} |")
+    w("")
+    w("XLA already runs a sweep's large fused loops on every core of one device, so "
+      "splitting the sets gains little; `polar_batch` uses one device on a CPU host "
+      "unless `devices=` asks for more (every device on accelerators and across hosts).")
     w("")
     w("## Compilation cache")
     w("")
@@ -819,10 +840,11 @@ LIMITS = """\
 SCALING_OUT = """\
 ## Scaling out
 
-`simulate_batch` and `polar_batch` split their batch over the devices JAX sees, with a
-one-axis mesh named `"batch"` (`simulate_batch` over as many as keep
-`MIN_AIRCRAFT_PER_DEVICE` aircraft on each; `devices=` picks a number or a list); `fit`
-splits an output-error fit's segments when `devices=` asks for it. On a CPU host,
+`simulate_batch` splits its batch over the devices JAX sees, with a one-axis mesh named
+`"batch"` (over as many as keep `MIN_AIRCRAFT_PER_DEVICE` aircraft on each; `devices=`
+picks a number or a list); `polar_batch` does the same on accelerators and across hosts
+(one device on a CPU host, see "Stall sweep"); `fit` splits an output-error fit's
+segments when `devices=` asks for it. On a CPU host,
 importing flightjax asks JAX for one CPU device per usable core, unless the count was
 chosen already or JAX has started; to choose it yourself, before JAX starts:
 

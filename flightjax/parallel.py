@@ -455,10 +455,13 @@ def polar_batch(surfaces, alpha, beta=0.0, *, batch_ndim: int = 1, devices=None,
     """:func:`flightjax.polar` of a batch of coefficient sets, the first batch axis sharded
     over devices (padded to a multiple of the device count).
 
-    **Arguments:** as :func:`flightjax.polar` (`batch_ndim` >= 1), plus `devices` as
-    :func:`simulate_batch` except that None is every device (one configuration is already
-    ``n_alpha * n_beta * n_surfaces`` surface evaluations). `cg_b` and `control_inputs`
-    may be per configuration (``(*batch, 3)``, ``(*batch, 4)``) or shared.
+    **Arguments:** as :func:`flightjax.polar` (`batch_ndim` >= 1), plus `devices`: an int
+    (the first that many of :func:`jax.devices`) or a sequence of devices. None: every
+    device on accelerators and under :mod:`jax.distributed`, but one on a single CPU
+    host, where XLA already spreads a sweep's large fused loops over the cores (splitting
+    1024 sets over two host devices gained 1.14x, and lost at 64 sets:
+    ``docs/performance.md``). `cg_b` and `control_inputs` may be per configuration
+    (``(*batch, 3)``, ``(*batch, 4)``) or shared.
 
     Compiled once per device set, shapes and `batch_ndim`: new values do not retrace.
 
@@ -470,6 +473,8 @@ def polar_batch(surfaces, alpha, beta=0.0, *, batch_ndim: int = 1, devices=None,
         raise InputError(f"batch_ndim: must be >= 1 for a sharded sweep, got {batch_ndim!r}")
     alpha, beta, cg_b, controls, refs = sweep.polar_inputs(surfaces, alpha, beta,
                                                            batch_ndim=batch_ndim, **kwargs)
+    if devices is None and jax.process_count() == 1 and jax.devices()[0].platform == "cpu":
+        devices = 1
     mesh = batch_mesh(devices)
     n_dev = mesh.devices.size
     n = surfaces.batch_shape[0]

@@ -318,7 +318,10 @@ _SHARDED = textwrap.dedent("""
     s = jax.vmap(lambda p: eqx.tree_at(lambda s: s.stall_peak, ac.surfaces,
                                        ac.surfaces.stall_peak * p))(jnp.linspace(0.8, 1.2, 10))
     alpha = jnp.radians(jnp.linspace(-10, 30, 41))
-    p4 = fj.polar_batch(s, alpha, batch_ndim=1, cg_b=ac.mass_properties().cg_b)
+    p4 = fj.polar_batch(s, alpha, batch_ndim=1, cg_b=ac.mass_properties().cg_b, devices=4)
+    assert len(p4.CL.sharding.device_set) == 4
+    # devices=None on a CPU host: one device (XLA threads the sweep's loops already)
+    assert len(fj.polar_batch(s, alpha).CL.sharding.device_set) == 1
     p1 = fj.polar(s, alpha, batch_ndim=1, cg_b=ac.mass_properties().cg_b)
     for k in ("CL", "CD", "Cm"):
         np.testing.assert_allclose(getattr(p4, k), getattr(p1, k), rtol=1e-12, atol=1e-14)
