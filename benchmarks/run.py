@@ -1,7 +1,7 @@
 """flightjax speed and scale, measured side by side in one run.
 
-    python benchmarks/run.py                 # ~4-5 min on 2 cores; writes docs/performance.md
-    python benchmarks/run.py --quick         # ~3 min, smaller sizes (a smoke run)
+    python benchmarks/run.py                 # ~7 min on 2 cores; writes docs/performance.md
+    python benchmarks/run.py --quick         # ~4 min, smaller sizes (a smoke run)
 
 Every section runs in its own fresh interpreter (so that the device count can differ and
 the peak memory of one does not spill into the next); the parent collects the JSON each
@@ -18,7 +18,13 @@ Measured, all float32 on the bundled C172-like config trimmed at 55 m/s, 1000 m,
 - a stall sweep (surface evaluations per second);
 - XLA's FLOP count per aircraft-step and the fraction of the machine's peak it reaches;
 - one device against two XLA host devices at batch 8192;
+- a `jax.profiler` trace of the rollout (batch 1 and 4096) and of the loss gradient, on
+  one device: kernels per step and kernel time by the physics code they came from;
+- a fit on one device against its segments split over the host devices;
 - the CLI's compile time, first run against a second run with the compilation cache.
+
+Sections run with the library's defaults (one CPU device per core) unless they say
+otherwise.
 
 Times are the best of several repeats (the machines are noisy); compile times are the sums
 of JAX's own compile-duration events (trace + lowering + XLA compile).
@@ -158,6 +164,74 @@ def work_devices(batch, n_steps):
             "steps_per_s": batch * n_steps / t}
 
 
+def _profile_one(compiled, args, dump_dir, n_steps):
+    """Kernel count per step and kernel time by physics source of one compiled call."""
+    import collections
+    import shutil
+
+    import jax
+
+    def run():
+        return jax.block_until_ready(compiled(*args))
+
+    run()
+    wall = _best(run)
+    hlo = _hlo_sources(dump_dir)
+    shutil.rmtree(dump_dir, ignore_errors=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        with jax.profiler.trace(tmp, create_perfetto_trace=True):
+            run()
+        events = _thunk_events(tmp, set(hlo))
+    leaf = [(n, ts, d) for n, ts, d in events if hlo[n][0] not in _CONTROL]
+    busy = _covered(leaf) * 1e-6
+    by_src, by_kind = collections.Counter(), collections.Counter()
+    for n, _, d in leaf:
+        by_src[hlo[n][1]] += d * 1e-6
+        by_kind[_kernel_kind(n, hlo[n][0])] += d * 1e-6
+    return {"wall_s": wall, "kernels_per_step": len(leaf) / n_steps, "kernel_s": busy,
+            "top_sources": [[k, t] for k, t in by_src.most_common(8)],
+            "top_kinds": [[k, t] for k, t in by_kind.most_common(6)]}
+
+
+def _kernel_kind(name, opcode):
+    """A kernel's kind: XLA names a fusion after its ops (``select_divide_fusion.3``)."""
+    return re.sub(r"\.\d+$", "", name) if opcode == "fusion" else opcode
+
+
+def work_profile_gradient(batch, n_steps, save_every, dump_dir):
+    """The gradient's profile next to its forward pass (one device): the loss of
+    :func:`work_gradient`, compiled without and with `jax.value_and_grad`."""
+    import shutil
+
+    import equinox as eqx
+    import jax
+    import jax.numpy as jnp
+
+    import flightjax as fj
+
+    ac, tr, s0 = _setup(batch)
+    ref = fj.simulate_batch(ac, s0, DT, n_steps, tr.controls, save_every=save_every)
+    target = jax.tree.map(lambda x: x + 0.01, (ref.p_w, ref.v_w, ref.omega_b))
+
+    def loss(scale):
+        a = eqx.tree_at(lambda a: (a.surfaces.c0, a.surfaces.cz), ac,
+                        (ac.surfaces.c0 * scale[0], ac.surfaces.cz * scale[1]))
+        traj = fj.simulate_batch(a, s0, DT, n_steps, tr.controls, save_every=save_every)
+        r = (traj.p_w - target[0], traj.v_w - target[1], traj.omega_b - target[2])
+        return sum(jnp.mean(x**2) for x in r)
+
+    x0 = jnp.ones(2, s0.v_w.dtype)
+    out = {"batch": batch, "n_steps": n_steps}
+    for name, fn in (("forward", jax.jit(loss)), ("gradient", jax.jit(jax.value_and_grad(loss)))):
+        shutil.rmtree(dump_dir, ignore_errors=True)
+        out[name] = _profile_one(fn.lower(x0).compile(), (x0,), dump_dir, n_steps)
+    print(f"  gradient profile: {out['gradient']['kernels_per_step']:.0f} kernels/step vs "
+          f"{out['forward']['kernels_per_step']:.0f} forward, wall ratio "
+          f"{out['gradient']['wall_s'] / out['forward']['wall_s']:.1f}", file=sys.stderr,
+          flush=True)
+    return out
+
+
 def work_fit_devices(seconds, steps):
     """An output-error fit (float64) of a synthetic `seconds` flight on one device and
     split over all devices of this process: wall time of a first and a second call, and
@@ -246,7 +320,7 @@ def work_flops(batch):
     return out
 
 
-def work_gradient(batch, horizons, ratio_horizon, save_every):
+def work_gradient(batch, horizons, ratio_horizon, save_every, big_batch=None):
     """Output-error loss gradient: time ratio to the forward pass and XLA's temporary
     memory of the compiled programs against the horizon. The loss compares every
     `save_every`-th state (measurements at 120/`save_every` Hz), so that the trajectory
@@ -302,6 +376,21 @@ def work_gradient(batch, horizons, ratio_horizon, save_every):
             print(f"  gradient n={n_steps} K={K}: temp {row['grad_temp_bytes'] / 1e6:.1f} MB"
                   + (f", ratio {row['ratio']:.2f}" if "ratio" in row else ""),
                   file=sys.stderr, flush=True)
+    # the same ratio for a larger batch (no remat): does the ratio come from launch overhead?
+    if big_batch:
+        ac, tr, s0 = _setup(big_batch)
+        ref = fj.simulate_batch(ac, s0, DT, ratio_horizon, tr.controls, save_every=save_every)
+        target = jax.tree.map(lambda x: x + 0.01, (ref.p_w, ref.v_w, ref.omega_b))
+        loss = make(ratio_horizon, None, target)
+        x0 = jnp.ones(2, s0.v_w.dtype)
+        fwd = jax.jit(loss).lower(x0).compile()
+        grad = jax.jit(jax.value_and_grad(loss)).lower(x0).compile()
+        t_f = _best(lambda: jax.block_until_ready(fwd(x0)), min_reps=2)
+        t_g = _best(lambda: jax.block_until_ready(grad(x0)), min_reps=2)
+        out["big_batch"] = {"batch": big_batch, "n_steps": ratio_horizon, "fwd_s": t_f,
+                            "grad_s": t_g, "ratio": t_g / t_f}
+        print(f"  gradient batch {big_batch}: ratio {t_g / t_f:.2f}", file=sys.stderr,
+              flush=True)
     return out
 
 
@@ -482,7 +571,8 @@ def work_profile(batches, n_steps, dump_dir):
 
 WORKERS = {"forward": work_forward, "devices": work_devices, "flops": work_flops,
            "gradient": work_gradient, "sweep": work_sweep, "jsbsim": work_jsbsim,
-           "profile": work_profile, "fit_devices": work_fit_devices}
+           "profile": work_profile, "fit_devices": work_fit_devices,
+           "profile_gradient": work_profile_gradient}
 
 # --------------------------------------------------------------------------- parent side
 
@@ -624,8 +714,9 @@ def _report(res, args, wall):
       "(`--xla_force_host_platform_device_count=1`), its kernels (XLA:CPU thunks: fused "
       "loops, matrix products, copies) attributed to the physics code that produced them "
       "through the optimised HLO's stack frames. The trace itself slows every kernel "
-      "launch, so times inside it are inflated for short kernels; the kernel count is "
-      "exact, and 'untraced per kernel' is the untraced wall time divided by it.")
+      "launch, so times inside it are inflated for short kernels; the kernels are counted "
+      "in the trace, and 'untraced per kernel' is the untraced wall time divided by that "
+      "count.")
     w("")
     w("| batch | steps | kernels per step | untraced wall per step, us | untraced per kernel, "
       "us | share of the traced loop inside kernels |")
@@ -641,6 +732,19 @@ def _report(res, args, wall):
           + ", ".join(f"`{src}` {100 * t / r['kernel_s']:.0f} %"
                       for src, t in r["top_sources"][:8]) + ".")
         w("")
+    pg = res["profile_gradient"]
+    f_, g_ = pg["forward"], pg["gradient"]
+    w(f"The gradient of the output-error loss of the next section ({pg['batch']} aircraft, "
+      f"{pg['n_steps']} steps, one device) next to its forward pass: "
+      f"{g_['kernels_per_step']:.0f} kernels per step against {f_['kernels_per_step']:.0f}, "
+      f"untraced wall {1e3 * g_['wall_s']:.0f} ms against {1e3 * f_['wall_s']:.0f} ms "
+      f"(x{g_['wall_s'] / f_['wall_s']:.1f}); gradient kernel time by source: "
+      + ", ".join(f"`{src}` {100 * t / g_['kernel_s']:.0f} %"
+                  for src, t in g_["top_sources"][:6]) + "; by kernel: "
+      + ", ".join(f"`{k}` {100 * t / g_['kernel_s']:.0f} %" for k, t in g_["top_kinds"])
+      + " (forward: " + ", ".join(f"`{k}` {100 * t / f_['kernel_s']:.0f} %"
+                                  for k, t in f_["top_kinds"][:4]) + ").")
+    w("")
     w("`_keep` marks a value materialised once instead of recomputed in every consumer "
       "(the stage inputs and surface air velocities: the kernel that computes it is "
       "attributed to it); `_K_times` / `_K_transpose_times` are the surface matrix "
@@ -788,6 +892,18 @@ def _report(res, args, wall):
 
 
 def _profile_figures(res, single):
+    pg = res["profile_gradient"]
+    grad = {"gk": pg["gradient"]["kernels_per_step"], "fk": pg["forward"]["kernels_per_step"],
+            "gr": pg["gradient"]["wall_s"] / pg["forward"]["wall_s"], "big": ""}
+    bb = res["gradient"].get("big_batch")
+    if bb:
+        small = [r for r in res["gradient"]["rows"] if "ratio" in r and
+                 r["checkpoint_every"] is None][0]["ratio"]
+        grad["big"] = (f"At {bb['batch']} aircraft the ratio is {bb['ratio']:.1f}x (against "
+                       f"{small:.1f}x at {res['gradient']['batch']}): "
+                       + ("it does not shrink with the batch, so it is the work of the "
+                          "reverse pass, not launch overhead. " if bb["ratio"] >= 0.8 * small
+                          else "it shrinks with the batch: partly launch overhead. "))
     p1, p4 = res["profile"]["rows"][0], res["profile"]["rows"][-1]
     us1 = 1e6 * p1["wall_s"] / p1["n_steps"]
     pk1 = us1 / p1["kernels_per_step"]
@@ -796,7 +912,7 @@ def _profile_figures(res, single):
     return {"k1": p1["kernels_per_step"], "pk1": pk1, "us1": us1, "js": single,
             "need1": need1, "nk": need1 / pk1, "b4": p4["batch"],
             "k4": p4["kernels_per_step"], "kc": p4["kernels_per_step"] / n_chunks,
-            "chunk": p4["chunk"], "share4": 100 * p4["kernel_s"] / p4["loop_span_s"]}
+            "chunk": p4["chunk"], "share4": 100 * p4["kernel_s"] / p4["loop_span_s"], **grad}
 
 
 LIMITS = """\
@@ -830,11 +946,17 @@ LIMITS = """\
   over hundreds of fused elementwise loops, each streaming a few 512-lane rows in and
   out for a few FLOP per element. Whether those loops are bound by memory traffic or by
   the polynomial code of the transcendentals, this profile does not resolve.
-- **Gradients.** Each RK4 stage is rematerialised under reverse mode (and, with
-  `checkpoint_every`, each segment too), so the backward pass recomputes the forward once
-  or twice on top of the transposed kernel; that is what keeps the gradient's compile time
-  and memory small. Without the per-stage remat (unrolled stages) the ratio was 2.9x but
-  the gradient took 22-35 s to compile.
+- **Gradients.** The profile: the value and gradient run {gk:.0f} kernels per step
+  against the forward pass's {fk:.0f}, and take {gr:.1f}x its time on one device. About
+  half the gradient's kernel time is the transposed surface arithmetic
+  (`_surface_loads`: under reverse mode each `where` of the stall cases becomes a select
+  of cotangents and each slice of a stacked value a pad), a quarter the rest of the
+  derivative.
+  {big}With
+  `checkpoint_every` the forward is recomputed once more (the K column). Before the RK4
+  stages became one loop the ratio was 2.9x, but the gradient took 22-35 s to compile;
+  switching off the per-stage `jax.checkpoint` of that loop changed neither time nor
+  memory (an A/B run of this section).
 """
 
 SCALING_OUT = """\
@@ -866,8 +988,9 @@ The same code runs on GPU or TPU hosts (one device per accelerator). The tests r
 sharded paths on 4 XLA host devices (`tests/test_parallel.py`) and check them against one
 device: bitwise for a shared aircraft, to 1e-12 relative otherwise, and the fit to rounding;
 and they start two processes with `jax.distributed` on this host (one device each, CPU
-collectives over gloo, exactly the code above) whose gathered rollout equals the
-one-process result to 1e-12.
+collectives over gloo, exactly the code above) whose gathered rollout and stall sweep
+equal the one-process results to 1e-12, and whose fit with its segments split across the
+two processes (`devices=2`) equals the one-process fit to 1e-10.
 """
 
 
@@ -900,8 +1023,14 @@ def main(argv=None):
                              devices=d) for d in (1, 2)]
     res["gradient"] = _spawn("gradient", {"batch": 64,
                                           "horizons": [256, 1024] if q else [256, 1024, 4096],
-                                          "ratio_horizon": 1024, "save_every": 16})
+                                          "ratio_horizon": 1024, "save_every": 16,
+                                          "big_batch": None if q else 1024})
     res["sweep"] = _spawn("sweep", {"n_configs": 64, "n_alpha": 361})
+    with tempfile.TemporaryDirectory() as dump:
+        res["profile_gradient"] = _spawn(
+            "profile_gradient", {"batch": 64, "n_steps": 1024, "save_every": 16,
+                                 "dump_dir": dump}, devices=1,
+            xla_flags=f"--xla_dump_to={dump} --xla_dump_hlo_module_re=loss")
     res["fit"] = _spawn("fit_devices", {"seconds": 10.0 if q else 20.0, "steps": 10})
     with tempfile.TemporaryDirectory() as dump:
         res["profile"] = _spawn("profile", {"batches": [1, 4096], "n_steps": 120,

@@ -521,17 +521,15 @@ def _sharded(problem: Problem, devices) -> Problem:
     equation error's samples the same way, the partitioner gathers them back before the
     Jacobian product: no gain, so it is not done.)
     """
-    from jax.sharding import NamedSharding
     from jax.sharding import PartitionSpec as P
 
-    from .parallel import batch_mesh
+    from .parallel import _put, batch_mesh
 
     mesh = batch_mesh(devices)
     if mesh.devices.size == 1 or not problem.n_local:
         return problem
     residuals = _sharded_residuals(problem.residuals, mesh)
-    arrays = jax.tree.map(lambda x: jax.device_put(x, NamedSharding(mesh, P())),
-                          problem.arrays)
+    arrays = jax.tree.map(lambda x: _put(x, mesh, P()), problem.arrays)
     return problem._replace(residuals=residuals, arrays=arrays, sharding=mesh)
 
 

@@ -458,16 +458,30 @@ _MULTIPROCESS = textwrap.dedent("""
     # each process holds its half of the batch; gather the global array on every host
     assert len(traj.p_w.addressable_shards) == 1
     full = multihost_utils.process_allgather(traj, tiled=True)
+    res = {k: np.asarray(getattr(full, k)) for k in ("p_w", "v_w", "q_wb")}
+    # a stall sweep over both hosts (every device under jax.distributed)
+    s = jax.vmap(lambda p: eqx.tree_at(lambda s: s.stall_peak, ac.surfaces,
+                                       ac.surfaces.stall_peak * p))(jnp.linspace(0.8, 1.2, 5))
+    pb = fj.polar_batch(s, jnp.radians(jnp.linspace(-10, 30, 41)))
+    assert len(pb.CL.sharding.device_set) == 2
+    res["CL"] = np.asarray(multihost_utils.process_allgather(pb.CL, tiled=True))
+    # an output-error fit with its segments split over both hosts
+    from flightjax import manoeuvres as mn
+    from flightjax.twin import synthetic_flight
+    d = synthetic_flight(ac, r.state, r.controls, mn.input_3211("elevator", 0.1, 1.0, 0.7),
+                         6.0, 0.02, key=jax.random.PRNGKey(3))
+    f = fj.fit(ac, d, ["wing*.c0"], steps=3, devices=2)
+    res["fit_values"], res["fit_losses"] = f.values, np.asarray(f.loss_history)
     if rank == 0:
-        np.savez(out, **{k: np.asarray(getattr(full, k)) for k in ("p_w", "v_w", "q_wb")})
+        np.savez(out, **res)
     print("ok", rank)
 """)
 
 
 def test_two_processes_with_jax_distributed_equal_one_process(tmp_path):
     """The multi-host path: two processes (jax.distributed, CPU collectives over gloo), one
-    device each, the batch sharded across them; the gathered result equals this process's
-    single-device rollout."""
+    device each; a batched rollout, a stall sweep and a fit split across them equal this
+    process's single-device results."""
     import socket
 
     with socket.socket() as s:
@@ -499,3 +513,16 @@ def test_two_processes_with_jax_distributed_equal_one_process(tmp_path):
     for k in ("p_w", "v_w", "q_wb"):
         np.testing.assert_allclose(got[k], np.asarray(getattr(one, k)), rtol=1e-12,
                                    atol=1e-12 * np.abs(np.asarray(getattr(one, k))).max())
+    s = jax.vmap(lambda p: eqx.tree_at(lambda s: s.stall_peak, ac.surfaces,
+                                       ac.surfaces.stall_peak * p))(jnp.linspace(0.8, 1.2, 5))
+    cl = fj.polar(s, jnp.radians(jnp.linspace(-10, 30, 41)), batch_ndim=1).CL
+    np.testing.assert_allclose(got["CL"], cl, rtol=1e-12, atol=1e-14)
+    from flightjax import manoeuvres as mn
+    from flightjax.twin import synthetic_flight
+    d = synthetic_flight(ac, r.state, r.controls, mn.input_3211("elevator", 0.1, 1.0, 0.7),
+                         6.0, 0.02, key=jax.random.PRNGKey(3))
+    f = fj.fit(ac, d, ["wing*.c0"], steps=3)
+    # the split normal equations are summed in another order: equal to rounding
+    np.testing.assert_allclose(got["fit_values"], f.values, rtol=1e-10)
+    np.testing.assert_allclose(got["fit_losses"], f.loss_history, rtol=1e-10)
+    assert f.loss_history[-1] < 0.9 * f.loss_history[0]  # the fit moved

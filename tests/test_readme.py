@@ -19,6 +19,7 @@ def test_readme_example_runs():
         "gear = ac.surface_names.index('landing_gear')\n"
         "assert float(g[gear]) < 0  # more gear drag (a pure drag surface), lower altitude\n"
         "assert trajs.p_w.shape == (1024, 501, 3) and np.all(np.isfinite(trajs.p_w))\n"
+        "np.testing.assert_allclose(fast.p_w, trajs.p_w, rtol=1e-4, atol=1e-2)\n"
         "print('ok')\n"
     )
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
