@@ -459,7 +459,7 @@ def polar_batch(surfaces, alpha, beta=0.0, *, batch_ndim: int = 1, devices=None,
     (the first that many of :func:`jax.devices`) or a sequence of devices. None: every
     device on accelerators and under :mod:`jax.distributed`, but one on a single CPU
     host, where XLA already spreads a sweep's large fused loops over the cores (splitting
-    1024 sets over two host devices gained 1.14x, and lost at 64 sets:
+    1024 sets over two host devices gained 1.1x, and lost at 64 sets:
     ``docs/performance.md``). `cg_b` and `control_inputs` may be per configuration
     (``(*batch, 3)``, ``(*batch, 4)``) or shared.
 
