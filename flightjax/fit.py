@@ -634,12 +634,12 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
       continued fit gives bit for bit the result of an uninterrupted one.
     - `devices`: None (one device), an int (the first that many of :func:`jax.devices`)
       or a sequence of devices; None is one device, because a fit has few segments
-      (splitting them over host devices measured slower: ``docs/performance.md``). With
-      more than one, an output-error fit splits its segments over them inside the
-      compiled solver: each segment's rollout, Jacobian and normal
-      equations are computed where its data lie, and only the ``(p, p)`` sums travel.
-      Same result as one device to rounding. (Equation error, one derivative evaluation
-      per sample, runs on one device.)
+      (split over host devices, a first fit compiles twice as long for a faster run:
+      ``docs/performance.md``, "Fits"). With more than one, an output-error fit splits
+      its segments over them inside the compiled solver: each segment's rollout,
+      Jacobian and normal equations are computed where its data lie, and only the
+      ``(p, p)`` sums travel. Same result as one device to rounding. (Equation error,
+      one derivative evaluation per sample, runs on one device.)
 
     **Returns:** a :class:`FitResult`. A diverging fit (non-finite loss) stops and keeps
     the best parameters so far; parameters not identifiable from the data raise an

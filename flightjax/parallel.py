@@ -19,7 +19,7 @@ arrays that every process passes, and the result is a global array, which
 
 CPU devices: XLA:CPU splits every loop over all cores of the process (intra-op threads),
 which for this workload costs more in synchronisation than it gains; one host device per
-core does better (2.7x on 2 cores at batch 4096, ``docs/performance.md``). So on import
+core does better (about 3x on 2 cores at batch 8192, ``docs/performance.md``). On import
 :mod:`flightjax` asks JAX for one CPU device per usable core (:func:`default_cpu_devices`)
 unless the number was chosen already (``FLIGHTJAX_CPU_DEVICES``, ``jax_num_cpu_devices``,
 ``--xla_force_host_platform_device_count``) or JAX has started; and ``devices=None`` in
@@ -80,8 +80,9 @@ def configure_cpu_devices(n: int | None = None) -> int:
     **Arguments:** `n`: number of devices (a scalar int); None reads
     ``FLIGHTJAX_CPU_DEVICES`` (unset or empty: one per usable core, :func:`usable_cores`).
 
-    **Returns:** the number of CPU devices JAX will use (a scalar int). Raises :class:`InputError` if JAX
-    has already started with a different number (the setting can only be made before).
+    **Returns:** the number of CPU devices JAX will use (a scalar int). Raises
+    :class:`InputError` if JAX has already started with a different number (the setting
+    can only be made before).
     """
     if n is None:
         env = os.environ.get("FLIGHTJAX_CPU_DEVICES", "").strip()
