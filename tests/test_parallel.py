@@ -406,7 +406,7 @@ def _cpu_devices_in_fresh_interpreter(env_update, code="import flightjax, jax"):
 
 @pytest.mark.parametrize("env, code, expect", [
     # the default: one CPU device per usable core
-    ({}, None, str(len(os.sched_getaffinity(0)))),
+    ({}, None, str(parallel.usable_cores())),
     ({"FLIGHTJAX_CPU_DEVICES": "3"}, None, "3"),
     ({"FLIGHTJAX_CPU_DEVICES": "1"}, None, "1"),
     # a count chosen already is kept
