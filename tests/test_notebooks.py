@@ -10,6 +10,7 @@ come out byte-identical, so a change of hash means a change of data, not renderi
 
 import hashlib
 import pathlib
+import re
 import time
 
 import nbclient
@@ -76,6 +77,13 @@ def test_notebooks_are_committed_without_outputs():
 def test_batched_rollouts_notebook(tmp_path, monkeypatch):
     nb, _ = run_notebook("batched_rollouts", tmp_path, monkeypatch)
     check_figures("batched_rollouts", nb, tmp_path)
+    # its two batched paths fly the same fleet: equal to float32 rounding of positions
+    # ~1.2 km from the origin (7e-5 m each), accumulated over 1000 RK4 steps: between
+    # 2e-3 m (a random walk) and 0.07 m (every rounding the same way)
+    text = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code"
+                   for o in c.get("outputs", []))
+    diff = float(re.search(r"largest position difference ([0-9.e+-]+) m", text).group(1))
+    assert diff < 0.07, text
 
 
 def test_parameter_identification_notebook(tmp_path, monkeypatch):
