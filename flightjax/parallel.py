@@ -354,6 +354,12 @@ def _put(x, mesh: Mesh, spec):
     return jax.device_put(x, sharding) if is_concrete(x) else x
 
 
+def _put_tree(tree, mesh: Mesh, specs):
+    """:func:`_put` every leaf of `tree`; `specs` is a prefix of it (one spec per subtree)."""
+    return jax.tree.map(lambda spec, sub: jax.tree.map(lambda x: _put(x, mesh, spec), sub),
+                        specs, tree, is_leaf=lambda x: isinstance(x, P))
+
+
 def simulate_batch(aircraft: Aircraft, states: State, dt, n_steps: int,
                    controls: Controls | None = None, wind_w=None, *, devices=None,
                    chunk: int | None = None, save_every: int = 1,
@@ -443,8 +449,7 @@ def simulate_batch(aircraft: Aircraft, states: State, dt, n_steps: int,
             jax.tree.map(pad, states), dt,
             tuple(pad(x) if b else x for x, b in zip(ctrl, ctrl_batched, strict=True)),
             pad(wind) if wind_batched else wind, jnp.ones((), dtype))
-    args = jax.tree.map(lambda s, sub: jax.tree.map(lambda x: _put(x, mesh, s), sub),
-                        specs, args, is_leaf=lambda x: isinstance(x, P))
+    args = _put_tree(args, mesh, specs)
     out = fn(*args)
     return out if B_pad == B else jax.tree.map(lambda x: x[:B], out)
 
@@ -490,8 +495,7 @@ def polar_batch(surfaces, alpha, beta=0.0, *, batch_ndim: int = 1, devices=None,
             pad(controls) if ctl_batched else controls, refs)
     specs = (P("batch"), P(), P(), P("batch") if cg_batched else P(),
              P("batch") if ctl_batched else P(), P())
-    args = jax.tree.map(lambda s, sub: jax.tree.map(lambda x: _put(x, mesh, s), sub),
-                        specs, args, is_leaf=lambda x: isinstance(x, P))
+    args = _put_tree(args, mesh, specs)
     curves = fn(*args)
     return sweep.Polar(alpha, beta, *(v[:n] for v in curves))
 
