@@ -164,15 +164,15 @@ def work_devices(batch, n_steps):
             "steps_per_s": batch * n_steps / t}
 
 
-def _profile_one(compiled, args, dump_dir, n_steps):
-    """Kernel count per step and kernel time by physics source of one compiled call."""
+def _profile_one(run, dump_dir, n_steps):
+    """Profile of one compiled call `run()` (which blocks until done), traced once after
+    its compile and its untraced best time: kernels per step, the time inside kernels
+    (the union of their intervals: kernels may run concurrently) and the span from the
+    first kernel to the last, kernel time by physics source and by kind."""
     import collections
     import shutil
 
     import jax
-
-    def run():
-        return jax.block_until_ready(compiled(*args))
 
     run()
     wall = _best(run)
@@ -183,12 +183,13 @@ def _profile_one(compiled, args, dump_dir, n_steps):
             run()
         events = _thunk_events(tmp, set(hlo))
     leaf = [(n, ts, d) for n, ts, d in events if hlo[n][0] not in _CONTROL]
-    busy = _covered(leaf) * 1e-6
+    span = (max(ts + d for _, ts, d in leaf) - min(ts for _, ts, _ in leaf)) * 1e-6
     by_src, by_kind = collections.Counter(), collections.Counter()
     for n, _, d in leaf:
         by_src[hlo[n][1]] += d * 1e-6
         by_kind[_kernel_kind(n, hlo[n][0])] += d * 1e-6
-    return {"wall_s": wall, "kernels_per_step": len(leaf) / n_steps, "kernel_s": busy,
+    return {"n_steps": n_steps, "wall_s": wall, "kernels_per_step": len(leaf) / n_steps,
+            "kernel_s": _covered(leaf) * 1e-6, "loop_span_s": span,
             "top_sources": [[k, t] for k, t in by_src.most_common(8)],
             "top_kinds": [[k, t] for k, t in by_kind.most_common(6)]}
 
@@ -224,7 +225,9 @@ def work_profile_gradient(batch, n_steps, save_every, dump_dir):
     out = {"batch": batch, "n_steps": n_steps}
     for name, fn in (("forward", jax.jit(loss)), ("gradient", jax.jit(jax.value_and_grad(loss)))):
         shutil.rmtree(dump_dir, ignore_errors=True)
-        out[name] = _profile_one(fn.lower(x0).compile(), (x0,), dump_dir, n_steps)
+        compiled = fn.lower(x0).compile()
+        out[name] = _profile_one(lambda c=compiled: jax.block_until_ready(c(x0)), dump_dir,
+                                 n_steps)
     print(f"  gradient profile: {out['gradient']['kernels_per_step']:.0f} kernels/step vs "
           f"{out['forward']['kernels_per_step']:.0f} forward, wall ratio "
           f"{out['gradient']['wall_s'] / out['forward']['wall_s']:.1f}", file=sys.stderr,
@@ -513,11 +516,9 @@ def _covered(events):
 
 
 def work_profile(batches, n_steps, dump_dir):
-    """A :mod:`jax.profiler` trace of one compiled ``simulate_batch`` call per batch size:
-    where the time goes, by XLA:CPU thunk (fused kernel) and by the source line of the
-    physics each kernel came from, and how much of the wall time lies between kernels
-    (the runtime's per-kernel dispatch)."""
-    import collections
+    """A :mod:`jax.profiler` trace of one compiled ``simulate_batch`` call per batch size
+    (:func:`_profile_one`): where the time goes, by XLA:CPU kernel and by the physics each
+    kernel came from, and how much of the loop lies between kernels."""
     import shutil
 
     import jax
@@ -534,37 +535,10 @@ def work_profile(batches, n_steps, dump_dir):
             return jax.block_until_ready(
                 fj.simulate_batch(ac, s0, DT, steps, tr.controls, save_every=10))
 
-        run()
-        wall = _best(run)
-        hlo = _hlo_sources(dump_dir)
-        with tempfile.TemporaryDirectory() as tmp:
-            with jax.profiler.trace(tmp, create_perfetto_trace=True):
-                t = time.perf_counter()
-                run()
-                traced_wall = time.perf_counter() - t
-            events = _thunk_events(tmp, set(hlo))
-        leaf = [(n, ts, d) for n, ts, d in events if hlo[n][0] not in _CONTROL]
-        busy = _covered(leaf) * 1e-6   # kernels may run concurrently: their union
-        by_src, by_op = collections.Counter(), collections.Counter()
-        for n, _, d in leaf:
-            op, src = hlo[n]
-            by_src[src] += d * 1e-6
-            by_op[op if op != "fusion" else "fusion (" + n.rsplit(".", 1)[0] + ")"] += d * 1e-6
-        span = (max(ts + d for _, ts, d in leaf) - min(ts for _, ts, _ in leaf)) * 1e-6
-        rows.append({
-            "batch": B, "n_steps": steps, "chunk": fj.parallel.DEFAULT_CHUNK, "wall_s": wall,
-            "traced_wall_s": traced_wall,
-            "loop_span_s": span, "kernel_s": busy,
-            "kernels_per_step": len(leaf) / steps,
-            "mean_kernel_us": 1e6 * busy / max(len(leaf), 1),
-            "gap_per_kernel_us": 1e6 * (span - busy) / max(len(leaf), 1),
-            "top_sources": [[s, t] for s, t in by_src.most_common(12)],
-            "top_ops": [[s, t] for s, t in by_op.most_common(12)],
-        })
-        r = rows[-1]
+        r = {"batch": B, "chunk": fj.parallel.DEFAULT_CHUNK, **_profile_one(run, dump_dir, steps)}
+        rows.append(r)
         print(f"  profile batch {B}: {r['kernels_per_step']:.0f} kernels/step, "
-              f"{100 * busy / span:.0f} % of the loop inside kernels, mean kernel "
-              f"{r['mean_kernel_us']:.2f} us, gap {r['gap_per_kernel_us']:.2f} us",
+              f"{100 * r['kernel_s'] / r['loop_span_s']:.0f} % of the loop inside kernels",
               file=sys.stderr, flush=True)
     return {"rows": rows}
 
@@ -623,7 +597,8 @@ def _plot(forward, two_dev, jsb, path):
     rows = forward["rows"]
     fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=110)
     ax.loglog([r["batch"] for r in rows], [r["fast_steps_per_s"] for r in rows], "o-",
-              label="simulate_batch (lanes-last kernel), 1 device")
+              label=f"simulate_batch (lanes-last kernel), default devices "
+                    f"({forward['devices']})")
     ref = [r for r in rows if "ref_steps_per_s" in r]
     ax.loglog([r["batch"] for r in ref], [r["ref_steps_per_s"] for r in ref], "s--",
               label="jax.vmap(simulate) (reference kernel)")
@@ -886,7 +861,7 @@ def _report(res, args, wall):
                     need_pct=100 * fl["flops_per_aircraft_step"] * 1e7 / 1e9 / nominal,
                     fpas=fl["flops_per_aircraft_step"],
                     tpas=fl["transcendentals_per_aircraft_step"],
-                    ns=fw["rows"][0]["fast_steps_per_s"], **_profile_figures(res, single)))
+                    **_profile_figures(res, single)))
     w(SCALING_OUT)
     return "\n".join(lines) + "\n", targets
 
@@ -909,7 +884,8 @@ def _profile_figures(res, single):
     pk1 = us1 / p1["kernels_per_step"]
     need1 = 1e6 / (3 * single)
     n_chunks = max(1, p4["batch"] // p4["chunk"])
-    return {"k1": p1["kernels_per_step"], "pk1": pk1, "us1": us1, "js": single,
+    return {"k1": p1["kernels_per_step"], "pk1": pk1, "us1": us1, "ns1": 1e6 / us1,
+            "js": single,
             "need1": need1, "nk": need1 / pk1, "b4": p4["batch"],
             "k4": p4["kernels_per_step"], "kc": p4["kernels_per_step"] / n_chunks,
             "chunk": p4["chunk"], "share4": 100 * p4["kernel_s"] / p4["loop_span_s"], **grad}
@@ -932,7 +908,7 @@ LIMITS = """\
   as FLOP: the counted FLOP rate understates the work done.
 - **One aircraft (batch 1): the number of kernels.** The profile above: one RK4 step of
   one aircraft is {k1:.0f} kernel launches of {pk1:.2f} us each on average (untraced),
-  {us1:.1f} us a step ({ns:.3g} steps/s). The 20 surfaces are the only vector lanes, so
+  {us1:.1f} us a step ({ns1:.3g} steps/s in that run). The 20 surfaces are the only vector lanes, so
   each kernel does a few dozen FLOP and the launch, not the arithmetic, is the cost. 3x
   JSBSim ({js:.3g} steps/s) would need {need1:.1f} us a step, i.e. about
   {nk:.0f} kernels at that cost: the step would have to be fused into a few kernels,
