@@ -164,6 +164,31 @@ def work_devices(batch, n_steps):
             "steps_per_s": batch * n_steps / t}
 
 
+def work_split_threshold(batches, aircraft_steps):
+    """Small batches on one device against split over all of them (one interpreter): the
+    measurement behind ``MIN_AIRCRAFT_PER_DEVICE``."""
+    import jax
+
+    import flightjax as fj
+
+    n_dev = len(jax.devices())
+    rows = []
+    for B in batches:
+        ac, tr, s0 = _setup(B)
+        n_steps = max(120, int(aircraft_steps / B) // 10 * 10)
+        row = {"batch": B, "n_steps": n_steps}
+        for d in (1, n_dev):
+            def run(d=d):
+                return jax.block_until_ready(fj.simulate_batch(
+                    ac, s0, DT, n_steps, tr.controls, save_every=10, devices=d))
+
+            run()
+            row[f"steps_per_s_{d}"] = B * n_steps / _best(run)
+        rows.append(row)
+    return {"devices": n_dev, "rows": rows,
+            "min_aircraft_per_device": fj.parallel.MIN_AIRCRAFT_PER_DEVICE}
+
+
 def _profile_one(run, dump_dir, n_steps):
     """Profile of one compiled call `run()` (which blocks until done), traced once after
     its compile and its untraced best time: kernels per step, the time inside kernels
@@ -546,7 +571,7 @@ def work_profile(batches, n_steps, dump_dir):
 WORKERS = {"forward": work_forward, "devices": work_devices, "flops": work_flops,
            "gradient": work_gradient, "sweep": work_sweep, "jsbsim": work_jsbsim,
            "profile": work_profile, "fit_devices": work_fit_devices,
-           "profile_gradient": work_profile_gradient}
+           "profile_gradient": work_profile_gradient, "split_threshold": work_split_threshold}
 
 # --------------------------------------------------------------------------- parent side
 
@@ -682,6 +707,19 @@ def _report(res, args, wall):
     w(f"Two devices (`--xla_force_host_platform_device_count=2`, fresh interpreter each) at "
       f"batch {one['batch']}: {one['steps_per_s']:.3g} aircraft-steps/s on one device, "
       f"{two['steps_per_s']:.3g} on two: x{speedup:.2f}.")
+    w("")
+    sp = res["split"]
+    nd = sp["devices"]
+    w(f"Where splitting starts to pay (`MIN_AIRCRAFT_PER_DEVICE = "
+      f"{sp['min_aircraft_per_device']}`: `devices=None` splits a batch only over as many "
+      "devices as keep that many aircraft on each), small batches on one device and split "
+      f"over {nd}, in one interpreter:")
+    w("")
+    w(f"| batch | aircraft per device | one device, aircraft-steps/s | {nd} devices | speed-up |")
+    w("|---:|---:|---:|---:|---:|")
+    for r in sp["rows"]:
+        w(f"| {r['batch']} | {r['batch'] / nd:g} | {r['steps_per_s_1']:.3g} | "
+          f"{r[f'steps_per_s_{nd}']:.3g} | x{r[f'steps_per_s_{nd}'] / r['steps_per_s_1']:.2f} |")
     w("")
     w("## Profile")
     w("")
@@ -997,6 +1035,8 @@ def main(argv=None):
     res["flops"] = _spawn("flops", {"batch": 4096})
     res["devices"] = [_spawn("devices", {"batch": 8192, "n_steps": 60 if q else 240},
                              devices=d) for d in (1, 2)]
+    res["split"] = _spawn("split_threshold", {"batches": [16, 24, 32, 64],
+                                              "aircraft_steps": 2e5})
     res["gradient"] = _spawn("gradient", {"batch": 64,
                                           "horizons": [256, 1024] if q else [256, 1024, 4096],
                                           "ratio_horizon": 1024, "save_every": 16,

@@ -55,8 +55,8 @@ __all__ = ["simulate_batch", "polar_batch", "batch_mesh", "configure_cpu_devices
 #: Aircraft per chunk on one device (the lanes of one compiled rollout).
 DEFAULT_CHUNK = 512
 #: ``devices=None``: split a batch over at most ``B // MIN_AIRCRAFT_PER_DEVICE`` devices.
-#: Measured on 2 cores (``docs/performance.md``): 8 aircraft per device ran 20 % slower
-#: than one device, 12 per device 1.4x faster, 32 per device 2.2x.
+#: Measured on 2 cores (``docs/performance.md``, "Forward rollouts"): 8 aircraft per
+#: device ran at 0.78x one device, 12 per device 1.39x, 16 and 32 per device 2.0x.
 MIN_AIRCRAFT_PER_DEVICE = 12
 #: How many times each compiled entry point has been traced (for recompile tests).
 TRACE_COUNTS: collections.Counter = collections.Counter()
