@@ -33,6 +33,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import _lm
 from ._validation import InputError
 from .aircraft import Aircraft
 from .atmosphere import G0
@@ -431,14 +432,60 @@ def _damped_step(Hgg, gg, Hgl, Hll, gl, lam):
     return d_g, d_l
 
 
-def lm_solve(problem: Problem, theta0, local0, arrays, n_iter: int, lam0: float = 1e-3):
+class _BlockNormalEquations:
+    """:class:`flightjax._lm.NormalEquations` of a fit: ``x = (theta (p,), local (S, k))``,
+    ``ne = (Hgg, gg, Hgl, Hll, gl)`` (global block, per-segment coupling and nuisance
+    blocks), damped with ``D = diag(H)``."""
+
+    def __init__(self, n_local: int):
+        self.n_local = n_local
+
+    def solve(self, ne, lam):
+        d_g, d_l = _damped_step(*ne, lam)
+        return d_g, (d_l if self.n_local else jnp.zeros((0, 0), d_g.dtype))
+
+    def quad(self, ne, d):
+        Hgg, _, Hgl, Hll, _ = ne
+        d_g, d_l = d
+        q = d_g @ Hgg @ d_g
+        if self.n_local:
+            q = (q + 2 * jnp.einsum("p,spk,sk->", d_g, Hgl, d_l)
+                 + jnp.einsum("sk,skl,sl->", d_l, Hll, d_l))
+        return q
+
+    def damp_quad(self, ne, d):
+        Hgg, _, _, Hll, _ = ne
+        d_g, d_l = d
+        q = jnp.sum(jnp.diag(Hgg) * d_g**2)
+        if self.n_local:
+            q = q + jnp.sum(jnp.diagonal(Hll, axis1=1, axis2=2) * d_l**2)
+        return q
+
+    def cosine(self, ne, loss):
+        Hgg, gg, _, Hll, gl = ne
+        g, h = gg, jnp.diag(Hgg)
+        if self.n_local:
+            g = jnp.concatenate([g, gl.reshape(-1)])
+            h = jnp.concatenate([h, jnp.diagonal(Hll, axis1=1, axis2=2).reshape(-1)])
+        return _lm._max_cosine(g, h, loss)
+
+
+def lm_solve(problem: Problem, theta0, local0, arrays, n_iter: int, lam0: float = 1e-3,
+             tol: float | None = None):
     """Levenberg-Marquardt iterations on ``0.5 |r|^2`` over the global parameters and the
     per-segment nuisance parameters (pure: jit or vmap it, e.g. over noise realisations).
 
-    **Returns** ``(theta, local, lam, losses (n_iter,), info)``: losses are ``0.5 |r|^2``;
-    `info` is a dict with the marginal Fisher information of `theta` at the result
-    (``"information"``, ``(p, p)``, unscaled), the residual sum of squares (``"rss"``),
-    the starting loss (``"loss0"``) and the gradient norm at the result (``"grad_norm"``).
+    The iteration and its convergence test are :func:`flightjax._lm.iterate`'s: the loss
+    and the step of `theta` stalled to `tol` (relative), or the gradient cosine below it
+    (default :func:`flightjax._lm.default_tolerance`). A converged iteration leaves the
+    point unchanged, so the result is the point where the test first held.
+
+    **Returns** ``(theta, local, lam, losses (n_iter,), info)``: losses are ``0.5 |r|^2``
+    after each iteration; `info` is a dict with the marginal Fisher information of `theta`
+    at the result (``"information"``, ``(p, p)``, unscaled), the residual sum of squares
+    (``"rss"``), the starting loss (``"loss0"``), the gradient norm at the result
+    (``"grad_norm"``) and ``"converged"``, ``(n_iter,)`` bool: whether the test held after
+    each iteration.
     """
 
     TRACE_COUNTS["lm_solve"] += 1
@@ -446,39 +493,31 @@ def lm_solve(problem: Problem, theta0, local0, arrays, n_iter: int, lam0: float 
     # evaluates them once, at the candidate (residuals and Jacobian together), so the
     # compiled program holds a single copy of the Jacobian. The first iteration's "step"
     # is zero (zero normal equations): it evaluates the starting point.
-    def normal(th, loc):
-        r, Hgg, gg, Hgl, Hll, gl = _normal_equations(problem, th, loc, arrays)
+    def evaluate(x):
+        r, Hgg, gg, Hgl, Hll, gl = _normal_equations(problem, x[0], x[1], arrays)
         return 0.5 * jnp.sum(r**2), (Hgg, gg, Hgl, Hll, gl)
 
+    dtype = theta0.dtype
+    tol = _lm.default_tolerance(dtype) if tol is None else tol
+    linear = _BlockNormalEquations(problem.n_local)
+
     def body(carry, _):
-        theta, local, lam, loss, ne = carry
-        d_g, d_l = _damped_step(*ne, lam)
-        new_t, new_l = theta + d_g, (local + d_l if problem.n_local else local)
-        loss_new, ne_new = normal(new_t, new_l)
-        better = jnp.isfinite(loss_new) & (loss_new < loss)
-        pick = lambda a, b: jnp.where(better, a, b)  # noqa: E731
-        theta, local = pick(new_t, theta), pick(new_l, local)
-        ne = jax.tree.map(pick, ne_new, ne)
-        first = ~jnp.isfinite(loss)
-        lam = jnp.where(first, lam, jnp.where(better, jnp.maximum(lam / 3.0, 1e-9),
-                                               jnp.minimum(lam * 4.0, 1e9)))
-        loss = pick(loss_new, loss)
-        return (theta, local, lam, loss, ne), loss
+        carry = _lm.iterate(carry, evaluate, linear, tol, tol, measured=lambda x: x[0])
+        return carry, (carry.loss, carry.converged)
 
     p, k, S = theta0.shape[0], problem.n_local, problem.n_segments
-    dtype = theta0.dtype
     zero_ne = (jnp.eye(p, dtype=dtype), jnp.zeros(p, dtype), jnp.zeros((S, p, k), dtype),
                jnp.broadcast_to(jnp.eye(k, dtype=dtype), (S, k, k)), jnp.zeros((S, k), dtype))
-    carry = (theta0, local0, jnp.asarray(lam0, dtype), jnp.asarray(jnp.inf, dtype), zero_ne)
-    (theta, local, lam, loss, ne), losses = jax.lax.scan(body, carry, None,
-                                                         length=n_iter + 1)
+    carry = _lm.start((theta0, local0), lam0, zero_ne)
+    carry, (losses, converged) = jax.lax.scan(body, carry, None, length=n_iter + 1)
+    (theta, local), lam, loss, ne = carry.x, carry.lam, carry.loss, carry.ne
     Hgg, gg, Hgl, Hll, gl = ne
     grad_norm = jnp.sqrt(jnp.sum(gg**2) + jnp.sum(gl**2))
     if problem.n_local:  # marginal information of theta: the Schur complement
         X = jnp.linalg.solve(Hll + 1e-12 * jnp.eye(k), jnp.swapaxes(Hgl, 1, 2))
         Hgg = Hgg - jnp.einsum("spk,skq->pq", Hgl, X)
     info = {"information": 0.5 * (Hgg + Hgg.T), "rss": 2 * loss, "loss0": losses[0],
-            "grad_norm": grad_norm}
+            "grad_norm": grad_norm, "converged": converged[1:]}
     return theta, local, lam, losses[1:], info
 
 
@@ -549,8 +588,8 @@ def _sharded_residuals(inner, mesh):
 
 
 @functools.lru_cache(maxsize=_MAX_CACHED_MODELS)
-def _lm_program(model: Problem, n_iter: int):
-    return jax.jit(lambda th, loc, lam, arr: lm_solve(model, th, loc, arr, n_iter, lam))
+def _lm_program(model: Problem, n_iter: int, tol: float | None = None):
+    return jax.jit(lambda th, loc, lam, arr: lm_solve(model, th, loc, arr, n_iter, lam, tol))
 
 
 @functools.lru_cache(maxsize=_MAX_CACHED_MODELS)
@@ -560,22 +599,46 @@ def _loss_program(model: Problem):
 
 
 @functools.lru_cache(maxsize=_MAX_CACHED_MODELS)
-def _adam_program(model: Problem, opt, chunk: int):
+def _adam_program(model: Problem, opt, chunk: int, tol: float | None = None):
+    """`chunk` iterations of an optax optimizer: ``(params, opt_state, prev, g0, best,
+    arr) -> (params, opt_state, best, losses, grad_norms, converged)``.
+
+    Iteration ``i`` evaluates the loss and gradient at its `params` (``losses[i]``,
+    ``grad_norms[i]``), and has converged when the loss and the update of `theta` have
+    stalled to `tol` (``|loss - prev| <= tol |prev|`` against the previous iteration's loss
+    and ``|update| <= tol (1 + |theta|)``, infinity norms), or the gradient norm is at most
+    `tol` times `g0`, the first iteration's (pass inf to start). From the first converged
+    iteration on, the parameters are left unchanged: they are the ones whose loss
+    ``losses[i]`` is. `best` is ``(loss, params)`` of the lowest loss evaluated so far."""
     import optax
 
     loss = _loss_program(model)
 
     @jax.jit
-    def run(params, st, arr):
-        def body(c, _):
-            params, st = c
-            value, g = jax.value_and_grad(lambda pr: loss(*pr, arr))(params)
-            upd, st = opt.update(g, st, params)
-            gn = jnp.sqrt(sum(jnp.sum(x**2) for x in jax.tree.leaves(g)))
-            return (optax.apply_updates(params, upd), st), (value, gn)
+    def run(params, st, prev, g0, best, arr):
+        rtol = _lm.default_tolerance(params[0].dtype) if tol is None else tol
 
-        (params, st), (losses, gn) = jax.lax.scan(body, (params, st), None, length=chunk)
-        return params, st, losses, gn
+        def body(c, _):
+            params, st, prev, g0, best, done = c
+            value, g = jax.value_and_grad(lambda pr: loss(*pr, arr))(params)
+            upd, st_new = opt.update(g, st, params)
+            gn = jnp.sqrt(sum(jnp.sum(x**2) for x in jax.tree.leaves(g)))
+            g0 = jnp.where(jnp.isfinite(g0), g0, gn)
+            step = jnp.max(jnp.abs(upd[0]), initial=0.0)
+            size = jnp.max(jnp.abs(params[0]), initial=0.0)
+            stalled = ((jnp.abs(prev - value) <= rtol * jnp.abs(prev))
+                       & (step <= rtol * (1.0 + size)))
+            converged = jnp.isfinite(value) & (stalled | (gn <= rtol * g0))
+            lower = value < best[0]
+            best = jax.tree.map(lambda a, b: jnp.where(lower, a, b), (value, params), best)
+            new = (optax.apply_updates(params, upd), st_new, value, g0, best, converged)
+            c = jax.tree.map(lambda a, b: jnp.where(done, a, b), c, new)
+            return c, (value, gn, done | converged)
+
+        init = (params, st, prev, g0, best, jnp.asarray(False))
+        (params, st, _, _, best, _), (losses, gn, conv) = jax.lax.scan(body, init, None,
+                                                                      length=chunk)
+        return params, st, best, losses, gn, conv
 
     return run
 
@@ -602,7 +665,7 @@ def _constrain(mesh, local, arrays):
 def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
         method: str = "output_error", optimizer: str | Any = "lm", steps: int | None = None,
         dt: float | None = None, segment_seconds: float = 2.0, weights: dict | None = None,
-        tol: float = 1e-10, identifiability_threshold: float = 0.3,
+        tol: float | None = None, identifiability_threshold: float = 0.3,
         callback: Callable | None = None, chunk: int = 5, theta0=None,
         checkpoint: Callable | None = None, resume: dict | None = None,
         devices=None) -> FitResult:
@@ -622,6 +685,14 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
     - `dt`: simulation step, s (data are resampled to it; default: the data's step).
     - `segment_seconds`: multiple-shooting segment length (output error).
     - `weights`: noise level per channel (see :data:`DEFAULT_WEIGHTS`).
+    - `tol`: relative tolerance of the convergence test (default ``1e-10`` in float64,
+      ``1e-5`` in float32). The fit has converged when the loss and the step of the fitted
+      parameters have stalled to it (Levenberg-Marquardt: the larger of the actual and the
+      predicted decrease at most ``tol * loss``, the proposed step at most
+      ``tol * (1 + |theta|)``; an optax optimizer: the change of the loss and the update),
+      or the gradient is below it (Levenberg-Marquardt: the largest cosine between a
+      Jacobian column and the residual; optax: ``tol`` times the first gradient norm).
+      The test runs after every iteration; the result is the point where it first held.
     - `identifiability_threshold`: largest standard error of ``theta`` (for log-scaled
       coefficients: the relative error) at which a parameter counts as identified.
     - `callback`: called as ``callback(iteration, loss, grad_norm)`` after each chunk.
@@ -659,7 +730,7 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
     history: list[float] = []
     if optimizer == "lm":
         steps = DEFAULT_STEPS["lm"] if steps is None else steps
-        run = _lm_program(model, chunk)
+        run = _lm_program(model, chunk, tol)
         lam = jnp.asarray(1e-3, theta.dtype)
         done = 0
         if resume is not None:  # --- resume (flightjax.checkpoint) ---
@@ -677,8 +748,12 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
                     raise InputError("fit: the loss is not finite at the starting point; "
                                      "check the data against the aircraft (units, frames, "
                                      "controls)")
-            done += chunk
-            losses = [float(x) / n_res for x in np.asarray(losses)]
+            flags = np.asarray(info["converged"])
+            # iterations up to the first where the convergence test held (the compiled
+            # iteration leaves the point unchanged after it)
+            n_new = int(np.argmax(flags)) + 1 if flags.any() else chunk
+            losses = [float(x) / n_res for x in np.asarray(losses)[:n_new]]
+            done += n_new
             if not all(math.isfinite(x) for x in losses):
                 status, message = "diverged", f"loss became non-finite at iteration {done}"
                 info = None
@@ -690,9 +765,9 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
             if history[-1] < best[0]:
                 best = (history[-1], theta, local)
             if callback is not None:
-                callback(done, history[-1], float(info["grad_norm"]) / n_res)
-            prev = history[-chunk - 1]
-            if abs(prev - history[-1]) <= tol * max(abs(prev), 1e-300) or float(lam) >= 1e9:
+                callback(done, history[-1], float(info["grad_norm"]) / n_res
+                         if info is not None else float("nan"))
+            if flags.any() and info is not None:
                 status = "converged"
                 break
             if checkpoint is not None and done < steps:  # --- checkpoint ---
@@ -705,41 +780,56 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
         params = (theta, local)
         state = opt.init(params)
         try:
-            run = _adam_program(model, opt, chunk)
+            run = _adam_program(model, opt, chunk, tol)
         except TypeError:  # an optimizer that cannot be hashed: compiled for this fit only
-            run = _adam_program.__wrapped__(model, opt, chunk)
-
-        done = 0
+            run = _adam_program.__wrapped__(model, opt, chunk, tol)
+        dtype = theta.dtype
+        g0 = jnp.asarray(jnp.inf, dtype)
+        best_tree = (jnp.asarray(jnp.inf, dtype), params)
+        done = 0  # updates applied; history[k] is the loss after k of them
         if resume is not None:  # --- resume (flightjax.checkpoint) ---
-            r = _restored(resume, params=params, opt_state=state, best_theta=theta,
-                          best_local=local)
-            params, state = r["params"], r["opt_state"]
+            r = _restored(resume, params=params, opt_state=state, best=best_tree, g0=g0)
+            params, state, g0, best_tree = r["params"], r["opt_state"], r["g0"], r["best"]
             done, history = int(resume["iteration"]), list(resume["history"])
-            best = (float(resume["best_loss"]), r["best_theta"], r["best_local"])
-        else:
-            history.append(float(_loss_program(model)(theta, local, problem.arrays)))
-            best = (history[0], theta, local)
-        if not math.isfinite(history[0]):
-            raise InputError("fit: the loss is not finite at the starting point; check the "
-                             "data against the aircraft (units, frames, controls)")
         while done < steps:
-            params_new, state, losses, gn = run(params, state, problem.arrays)
-            done += chunk
-            losses = [float(x) for x in np.asarray(losses)]
-            if not all(math.isfinite(x) for x in losses) or not all(
-                    np.all(np.isfinite(np.asarray(x))) for x in jax.tree.leaves(params_new)):
+            prev = jnp.asarray(history[-1] if history else jnp.inf, dtype)
+            params_new, state, best_tree, losses, gn, flags = run(params, state, prev, g0,
+                                                                  best_tree, problem.arrays)
+            flags = np.asarray(flags)
+            n_new = int(np.argmax(flags)) + 1 if flags.any() else chunk
+            losses = [float(x) for x in np.asarray(losses)[:n_new]]
+            if not history:
+                if not math.isfinite(losses[0]):
+                    raise InputError("fit: the loss is not finite at the starting point; "
+                                     "check the data against the aircraft (units, frames, "
+                                     "controls)")
+                g0 = jnp.asarray(np.asarray(gn)[0], dtype)
+            finite = [math.isfinite(x) for x in losses]
+            history += [x for x, ok in zip(losses, finite, strict=True) if ok]
+            if not all(finite) or not all(np.all(np.isfinite(np.asarray(x)))
+                                          for x in jax.tree.leaves(params_new)):
+                done += n_new
                 status, message = "diverged", f"loss became non-finite at iteration {done}"
                 break
             params = (space.clip(params_new[0]), params_new[1])
-            history += losses
-            if history[-1] < best[0]:
-                best = (history[-1], *params)
+            done += n_new - 1 if flags.any() else n_new
             if callback is not None:
-                callback(done, history[-1], float(np.asarray(gn)[-1]))
+                callback(done, history[-1], float(np.asarray(gn)[n_new - 1]))
+            if flags.any():  # the parameters are those of history[-1]
+                status = "converged"
+                break
             if checkpoint is not None and done < steps:  # --- checkpoint ---
-                checkpoint({"iteration": done, "history": history, "best_loss": best[0],
-                            "trees": {"params": params, "opt_state": state,
-                                      "best_theta": best[1], "best_local": best[2]}})
+                checkpoint({"iteration": done, "history": history,
+                            "best_loss": float(best_tree[0]),
+                            "trees": {"params": params, "opt_state": state, "g0": g0,
+                                      "best": best_tree}})
+        if status == "max_iterations":  # the loss after the last update
+            last = float(_loss_program(model)(*params, problem.arrays))
+            if math.isfinite(last):
+                history.append(last)
+                if last < float(best_tree[0]):
+                    best_tree = (jnp.asarray(last, dtype), params)
+        best = (float(best_tree[0]), *best_tree[1])
     _, theta, local = best
     if status == "diverged":
         message += "; keeping the best parameters so far"
@@ -748,7 +838,7 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
     else:
         message = f"stopped after {len(history) - 1} iterations (steps limit)"
     if info is None:  # a zero-iteration call gives the information matrix at the result
-        _, _, _, _, info = _lm_program(model, 0)(theta, local, jnp.asarray(1e-3, theta.dtype),
+        _, _, _, _, info = _lm_program(model, 0, tol)(theta, local, jnp.asarray(1e-3, theta.dtype),
                                                  problem.arrays)
     cov = covariance(problem, **info)
     se_theta = np.sqrt(np.maximum(np.diag(cov), 0.0))

@@ -262,3 +262,43 @@ def test_a_second_fit_of_the_same_model_reuses_the_compiled_solver(c172, stall_d
     # and so is another weighting
     reweighted = fit(ac, d2, sel, steps=5, weights={**WEIGHTS, "p_w": 2.0})
     assert reweighted.loss_history[0] != again.loss_history[0]
+
+
+def test_fits_report_convergence_where_the_loss_and_step_stop_changing(c172):
+    """Convergence is recognised after every iteration, well before the step limit.
+
+    - optax: an Adam whose updates are scaled to exactly zero from its k-th on: the
+      parameters and the loss stop changing there, so iteration k + 1 evaluates iteration
+      k's point again, bit for bit (the same program on the same values), and the fit
+      says converged there (by construction, not by rounding).
+    - Levenberg-Marquardt: equation error on the wing's cz0, in which the residuals are
+      linear (the force has ``cz0 |u|^2``), from a noise-free twin: the damped Gauss-Newton
+      steps shrink by ``lam`` each, the fit converges within a few iterations of the 40
+      allowed, and the result is the linear least-squares solution.
+    """
+    ac, r = c172
+    data = synthetic_flight(ac, r.state, r.controls, _manoeuvre(False), 6.0, 0.02, noise={})
+    schedule = optax.piecewise_constant_schedule(1.0, {7: 0.0})
+    k = next(i for i in range(100) if float(schedule(i)) == 0.0)  # the first zero update
+    stops = optax.chain(optax.adam(1e-2), optax.scale_by_schedule(schedule))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", IdentifiabilityWarning)
+        adam = fit(ac, data, ["wing*.c0"], method="equation_error", optimizer=stops,
+                   theta0=np.log([1.1]), steps=200, chunk=4)
+    assert adam.status == "converged", adam.message
+    # iteration k + 1 evaluates the point of iteration k again: history[0..k+1]
+    assert len(adam.loss_history) == k + 2, (k, adam.loss_history)
+    assert adam.loss_history[-1] == adam.loss_history[-2]
+    assert adam.loss_history[-1] < adam.loss_history[0]
+
+    sel = ["wing*.cz0"]
+    pb = make_problem(ac, data, sel, method="equation_error")
+    theta0 = jnp.array([0.05])
+    lm = fit(ac, data, sel, method="equation_error", theta0=theta0, steps=40, chunk=3)
+    assert lm.status == "converged", lm.message
+    assert len(lm.loss_history) - 1 <= 8, lm.loss_history
+    # linear residuals: one undamped Gauss-Newton step from anywhere is the solution
+    res = lambda th: pb.residuals(th, pb.initial_locals(), pb.arrays)  # noqa: E731
+    J = jax.jacfwd(res)(theta0)
+    theta_star = theta0 - jnp.linalg.lstsq(J, res(theta0))[0]
+    np.testing.assert_allclose(lm.theta, theta_star, rtol=0, atol=1e-9)

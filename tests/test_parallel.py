@@ -290,7 +290,8 @@ _SHARDED = textwrap.dedent("""
     for a in (ac, fleet):
         four = fj.simulate_batch(a, states, 0.01, n, controls=r.controls, devices=4)
         assert len(four.p_w.sharding.device_set) == 4
-        # each device's 16 aircraft, alone on one device: the same program, bitwise equal
+        # each device's 16 aircraft, alone on one device (a differently partitioned
+        # program: equal to rounding, not bit for bit; XLA promises no more)
         alone = [fj.simulate_batch(part(a, i), part(states, i), 0.01, n, controls=r.controls,
                                    devices=1) for i in range(4)]
         # all 64 on one device (chunks of 16 in a loop: a different program)
@@ -299,8 +300,9 @@ _SHARDED = textwrap.dedent("""
             x = np.asarray(getattr(four, k))
             y = np.concatenate([np.asarray(getattr(t, k)) for t in alone])
             z = np.asarray(getattr(other, k))
-            if a is ac:
-                assert np.array_equal(x, y), k
+            # the programs differ in how sums are associated and fused: a few ulp per
+            # operation (float64 eps 2.2e-16), over 50 steps of 10 ms whose errors grow at
+            # most like exp(10/s t): 1e-12 of each channel's scale (measured: 4e-16)
             np.testing.assert_allclose(x, y, rtol=1e-12, atol=1e-12 * np.abs(y).max())
             np.testing.assert_allclose(x, z, rtol=1e-12, atol=1e-12 * np.abs(z).max())
     # devices=None: as many devices as keep MIN_AIRCRAFT_PER_DEVICE aircraft on each
@@ -340,8 +342,9 @@ _SHARDED = textwrap.dedent("""
     th1, _, _, losses1, _ = jax.jit(lambda th, loc, arr: lm_solve(pb1, th, loc, arr, 5))(
         th0, pb1.initial_locals(), pb1.arrays)
     np.testing.assert_allclose(f4.values, pb1.space.values(th1), rtol=1e-12)
-    np.testing.assert_allclose(f4.loss_history[1:], np.asarray(losses1) / pb1.n_residuals,
-                               rtol=1e-12)
+    n_common = len(f4.loss_history) - 1  # the fit stops where it converged
+    np.testing.assert_allclose(f4.loss_history[1:],
+                               np.asarray(losses1)[:n_common] / pb1.n_residuals, rtol=1e-12)
     assert not np.allclose(f4.values, f4.initial)  # the fit moved
     hlo = jax.jit(lambda th, loc, arr: lm_solve(pb4, th, loc, arr, 0)).lower(
         th0, pb4.initial_locals(), pb4.arrays).compile().as_text()
