@@ -26,7 +26,7 @@ import numpy as np  # noqa: E402
 
 import flightjax as fj  # noqa: E402
 from flightjax import manoeuvres as mn  # noqa: E402
-from flightjax.fit import IdentifiabilityWarning  # noqa: E402
+from flightjax._identification.fit import IdentifiabilityWarning  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DT, WINDOW = 0.02, 5.0
@@ -110,7 +110,7 @@ def main() -> int:
     (ROOT / "docs" / "fit-jsbsim.md").write_text(text)
     print(text)
     try:
-        from flightjax.cli import _fit_plot
+        from flightjax._cli import _fit_plot
 
         _fit_plot(held.resample(DT).crop(0.0, 10.0), cfg.aircraft, res.aircraft,
                   ROOT / "docs" / "fit-jsbsim.png",

@@ -114,7 +114,7 @@ def work_forward(batches, aircraft_steps, reference_max_batch):
         n_steps = max(120, min(6000, int(aircraft_steps / B) // 10 * 10))
         ac, tr, s0 = _setup(B)
         row = {"batch": B, "n_steps": n_steps,
-               "devices": fj.parallel.batch_mesh(None, B).devices.size}
+               "devices": fj._rollout.devices.batch_mesh(None, B).devices.size}
 
         def fast():
             return jax.block_until_ready(
@@ -186,7 +186,7 @@ def work_split_threshold(batches, aircraft_steps):
             row[f"steps_per_s_{d}"] = B * n_steps / _best(run)
         rows.append(row)
     return {"devices": n_dev, "rows": rows,
-            "min_aircraft_per_device": fj.parallel.MIN_AIRCRAFT_PER_DEVICE}
+            "min_aircraft_per_device": fj._rollout.devices.MIN_AIRCRAFT_PER_DEVICE}
 
 
 def _profile_one(run, dump_dir, n_steps):
@@ -269,8 +269,8 @@ def work_fit_devices(seconds, steps):
     jax.config.update("jax_enable_x64", True)
     import flightjax as fj
     from flightjax import manoeuvres as mn
-    from flightjax.fit import make_problem
-    from flightjax.twin import synthetic_flight
+    from flightjax._identification.fit import make_problem
+    from flightjax._identification.twin import synthetic_flight
 
     read_compile = _compile_timer()
     ac = fj.load_aircraft(CONFIG).aircraft
@@ -310,8 +310,8 @@ def work_flops(batch):
     import jax
     import jax.numpy as jnp
 
-    from flightjax import batched as bk
-    from flightjax.integrator import rk4_step
+    from flightjax._physics import derivative as bk
+    from flightjax._rollout.integrator import rk4_step
 
     ac, tr, s0 = _setup(batch)
     c = tr.controls
@@ -560,7 +560,7 @@ def work_profile(batches, n_steps, dump_dir):
             return jax.block_until_ready(
                 fj.simulate_batch(ac, s0, DT, steps, tr.controls, save_every=10))
 
-        r = {"batch": B, "chunk": fj.parallel.DEFAULT_CHUNK, **_profile_one(run, dump_dir, steps)}
+        r = {"batch": B, "chunk": fj._rollout.batch.DEFAULT_CHUNK, **_profile_one(run, dump_dir, steps)}
         rows.append(r)
         print(f"  profile batch {B}: {r['kernels_per_step']:.0f} kernels/step, "
               f"{100 * r['kernel_s'] / r['loop_span_s']:.0f} % of the loop inside kernels",

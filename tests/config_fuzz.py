@@ -25,7 +25,8 @@ import time
 import numpy as np
 
 import flightjax as fj
-from flightjax.config import build_aircraft, parse_config
+from flightjax._io.config import build_aircraft, parse_config
+from flightjax._io.flight_files import csv_string
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 BASES = {p.stem: (ROOT / "configs" / f"{p.stem}.toml").read_bytes()
@@ -185,7 +186,7 @@ def valid_config(d: Draw) -> dict:
             a, b = sorted([d.float(0.0, 1.0), d.float(0.0, 1.0)])
             if b - a < 1e-3:
                 a, b = 0.0, 1.0
-            w["control"].append({"channel": d.choice(fj.controls.SURFACE_CHANNELS),
+            w["control"].append({"channel": d.choice(fj.Controls.SURFACE_CHANNELS),
                                  "span_start": a, "span_end": b,
                                  "gain_deg": d.float(-30.0, 30.0)})
         doc["wing"].append(w)
@@ -208,7 +209,7 @@ def valid_config(d: Draw) -> dict:
         srf["stall_alpha_deg" if deg else "stall_alpha"] = alpha
         srf["stall_width_deg" if deg else "stall_width"] = width
         srf["control"] = []
-        for ch in sorted({d.choice(fj.controls.SURFACE_CHANNELS) for _ in range(d.int(0, 2))}):
+        for ch in sorted({d.choice(fj.Controls.SURFACE_CHANNELS) for _ in range(d.int(0, 2))}):
             key = "gain_deg" if d.bool() else "gain"
             srf["control"].append({"channel": ch, key: d.float(-0.5, 0.5) * (
                 180 / math.pi if key == "gain_deg" else 1.0)})
@@ -251,7 +252,7 @@ def valid_config(d: Draw) -> dict:
     doc["control"] = []
     for _ in range(d.int(0, 2) if targets else 0):
         doc["control"].append({"surface": d.choice(targets),
-                               "channel": d.choice(fj.controls.SURFACE_CHANNELS),
+                               "channel": d.choice(fj.Controls.SURFACE_CHANNELS),
                                "gain_deg": d.float(-20.0, 20.0)})
     for key in ("wing", "surface", "propeller", "control"):
         if not doc[key]:
@@ -351,7 +352,7 @@ def time_limit(seconds: float):
 
 
 class Loader:
-    """``loads_aircraft`` with a cache of built descriptions: parsing and validating is
+    """``parse_aircraft`` with a cache of built descriptions: parsing and validating is
     always done; building (the slow, JAX-array part) is skipped for a description that
     was already built, since building is a deterministic function of it."""
 
@@ -471,7 +472,7 @@ def fuzz_data(n: int, seed: int, directory, limit: float = 30.0) -> dict:
         flight = random_flight(rng)
         if i % 3:
             path = directory / "f.csv"
-            text = corrupt_csv(fj.data_io.csv_string(flight).encode(),
+            text = corrupt_csv(csv_string(flight).encode(),
                                [(CSV_KINDS[rng.integers(len(CSV_KINDS))],
                                  *map(int, rng.integers(1 << 30, size=3)))
                                 for _ in range(int(rng.integers(1, 4)))])

@@ -231,7 +231,7 @@ def _check_chunk(ac, state, ctrl, wind, weights):
         def scalar(a, s, c, w):
             return _derivative(a, s, c, w) @ weights
 
-        ld = fj.loads(ac, ac.mass_properties(), s, c, w)
+        ld = fj.aircraft_loads(ac, ac.mass_properties(), s, c, w)
         val, grads = jax.value_and_grad(scalar, argnums=(0, 1, 2, 3))(ac, s, c, w)
         ga, gs, gc, gw = grads
         return jnp.stack([_all_finite((ld, val)), _all_finite(gs), _all_finite(gc),

@@ -33,7 +33,7 @@ def test_tabulated_values(geopotential, table):
         assert float(a.temperature) == pytest.approx(T, rel=1e-3)
         assert float(a.pressure) == pytest.approx(p, rel=1e-3)
         assert float(a.density) == pytest.approx(rho, rel=1e-3)
-    # And the tighter MODEL.md figure at 11 km geopotential.
+    # And the tighter figure of docs/model.md (5.3) at 11 km geopotential.
     a = fj.isa(11000.0, geopotential=True)
     assert float(a.pressure) == pytest.approx(22632.06, rel=1e-5)
 

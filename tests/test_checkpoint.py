@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from flightjax.checkpoint import (
+from flightjax._identification.checkpoint import (
     CheckpointError,
     FitCheckpointer,
     fingerprint,
@@ -101,7 +101,7 @@ def test_fit_checkpointer_writes_every_n_and_loads_the_state(tmp_path):
 
 _WRITER = """
 import sys, numpy as np
-from flightjax.checkpoint import save_checkpoint
+from flightjax._identification.checkpoint import save_checkpoint
 path, problem = sys.argv[1], sys.argv[2]
 i = 0
 while True:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import flightjax as fj
-from flightjax.cli import main
+from flightjax._cli import main
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 C172 = str(ROOT / "configs" / "c172.toml")

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import flightjax as fj
-from flightjax.config import ConfigError, dumps_aircraft, load_aircraft, loads_aircraft
-from flightjax.config_schema import SCHEMA, reference_markdown
+from flightjax._io.config import ConfigError, format_aircraft, load_aircraft, parse_aircraft
+from flightjax._io.config_schema import SCHEMA, reference_markdown
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 CONFIGS = sorted((ROOT / "configs").glob("*.toml"))
@@ -36,8 +36,8 @@ def test_three_bundled_configs_load():
 @pytest.mark.parametrize("path", CONFIGS, ids=lambda p: p.stem)
 def test_round_trip_is_exact(path, tmp_path):
     cfg = load_aircraft(path)
-    text = dumps_aircraft(cfg)
-    back = loads_aircraft(text)
+    text = format_aircraft(cfg)
+    back = parse_aircraft(text)
     a, b = cfg.aircraft, back.aircraft
     assert jax.tree.structure(a) == jax.tree.structure(b)
     for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
@@ -50,7 +50,7 @@ def test_round_trip_is_exact(path, tmp_path):
 
 def _errors(text):
     with pytest.raises(ConfigError) as e:
-        loads_aircraft(text)
+        parse_aircraft(text)
     return e.value.problems
 
 
@@ -129,7 +129,7 @@ def test_every_problem_is_reported_at_once():
     problems = _errors(text)
     assert len(problems) == 3, problems
     with pytest.raises(ConfigError, match="3 problems"):
-        loads_aircraft(text)
+        parse_aircraft(text)
 
 
 def test_garbage_files(tmp_path):
@@ -177,11 +177,11 @@ def test_round_trip_of_arbitrary_fitted_values_is_exact():
         ac, tuple(jiggle(np.asarray(x)) for x in (
             ac.surfaces.control_gain, ac.surfaces.stall_alpha, ac.surfaces.stall_width,
             ac.surfaces.c0, ac.propellers.J0, ac.masses)))
-    back = loads_aircraft(dumps_aircraft(fitted)).aircraft
+    back = parse_aircraft(format_aircraft(fitted)).aircraft
     for x, y in zip(jax.tree.leaves(fitted), jax.tree.leaves(back), strict=True):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
     gain = np.asarray(ac.surfaces.control_gain).copy()
     gain[0, 1] = -0.31359454931797603
-    text = dumps_aircraft(eqx.tree_at(lambda a: a.surfaces.control_gain, ac, gain))
-    assert float(np.asarray(loads_aircraft(text).aircraft.surfaces.control_gain)[0, 1]) == \
+    text = format_aircraft(eqx.tree_at(lambda a: a.surfaces.control_gain, ac, gain))
+    assert float(np.asarray(parse_aircraft(text).aircraft.surfaces.control_gain)[0, 1]) == \
         -0.31359454931797603

@@ -1,7 +1,7 @@
 """Property-based tests and fuzzing of the config loader and the flight-data reader.
 
 Random valid configs (built from the schema's ranges) load and round-trip exactly through
-``dumps_aircraft``; random corruptions of valid text give a :class:`ConfigError` or an
+``format_aircraft``; random corruptions of valid text give a :class:`ConfigError` or an
 aircraft, never another exception and never a hang (a per-example deadline and a SIGALRM
 time limit). The slow set fuzzes 10^4 config corruptions in float64, 1000 in float32 (the
 library default, in a subprocess), and 2000 corrupted flight-data files read by path.
@@ -21,7 +21,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import flightjax as fj
-from flightjax.config import ConfigError, dumps_aircraft, loads_aircraft, parse_config
+from flightjax._io.config import ConfigError, format_aircraft, parse_aircraft, parse_config
 
 from . import config_fuzz as cf
 from .helpers import record_count
@@ -42,15 +42,15 @@ def test_random_valid_configs_load_and_round_trip(data):
     doc = cf.valid_config(cf.Draw(data))
     text = cf.to_toml(doc)
     with cf.time_limit(60):
-        cfg = loads_aircraft(text)
+        cfg = parse_aircraft(text)
         desc = parse_config(text)
         assert [m["mass"] for m in desc["mass"]] == [m["mass"] for m in doc["mass"]]
         assert cfg.aircraft.n_masses == len(doc["mass"])
         assert cfg.aircraft.n_propellers == len(doc.get("propeller", []))
-        saved = dumps_aircraft(cfg)
-        back = loads_aircraft(saved)
+        saved = format_aircraft(cfg)
+        back = parse_aircraft(saved)
         _same_aircraft(cfg.aircraft, back.aircraft)
-        assert dumps_aircraft(back) == saved  # save(load(save(a))) == save(a)
+        assert format_aircraft(back) == saved  # save(load(save(a))) == save(a)
         assert back.name == cfg.name and back.cruise_speed == cfg.cruise_speed
     record_count("config fuzz: valid configs round-tripped", 1)
 
@@ -117,14 +117,14 @@ HOSTILE = {
 def test_hostile_inputs_are_config_errors(case):
     text, pattern = HOSTILE[case]
     with cf.time_limit(30), pytest.raises(ConfigError, match=pattern):
-        loads_aircraft(text)
+        parse_aircraft(text)
 
 
 def test_names_with_control_characters_and_quotes_round_trip():
     text = C172.replace('name = "pilot"', 'name = "pi\\tlo\\u0001t \\"x\\" \\\\ é\\u007f"')
-    cfg = loads_aircraft(text)
+    cfg = parse_aircraft(text)
     assert cfg.aircraft.mass_names[2] == 'pi\tlo\x01t "x" \\ é\x7f'
-    back = loads_aircraft(dumps_aircraft(cfg))  # the writer escapes what TOML forbids raw
+    back = parse_aircraft(format_aircraft(cfg))  # the writer escapes what TOML forbids raw
     assert back.aircraft.mass_names == cfg.aircraft.mass_names
 
 
@@ -166,6 +166,6 @@ def test_fuzz_of_the_data_reader_smoke(tmp_path):
 def test_a_fitted_config_string_survives(tmp_path):
     """The writer's output for every bundled config loads back to the same aircraft."""
     for name, text in cf.BASES.items():
-        cfg = loads_aircraft(text, name)
-        _same_aircraft(loads_aircraft(dumps_aircraft(cfg)).aircraft, cfg.aircraft)
+        cfg = parse_aircraft(text, name)
+        _same_aircraft(parse_aircraft(format_aircraft(cfg)).aircraft, cfg.aircraft)
     assert isinstance(fj.ConfigError(["x"]), fj.InputError)

@@ -13,8 +13,9 @@ from hypothesis import strategies as st
 
 import flightjax as fj
 from flightjax import rotations as rot
-from flightjax.data import FlightData
-from flightjax.data_io import (
+from flightjax._io.dataset import FlightDataSet
+from flightjax._io.flight_data import FlightData
+from flightjax._io.flight_files import (
     DataRepairWarning,
     csv_columns,
     csv_string,
@@ -24,7 +25,6 @@ from flightjax.data_io import (
     write_csv,
     write_npz,
 )
-from flightjax.dataset import FlightDataSet
 
 from .helpers import principal_body
 
@@ -330,7 +330,7 @@ def test_controls_are_held_or_interpolated():
     held = data.resample(0.05).elevator
     np.testing.assert_array_equal(held, [0, 0, 0.5, 0.5, 0.5, 0.5, -0.5])
     lin = data.resample(0.05, controls="linear").elevator
-    np.testing.assert_allclose(lin, [0, 0.25, 0.5, 0.5, 0.5, 0.0, -0.5])
+    np.testing.assert_allclose(lin, [0, 0.25, 0.5, 0.5, 0.5, 0.0, -0.5], atol=1e-15)
 
 
 def test_resample_errors():

@@ -29,7 +29,8 @@ F32_TOLERANCE = {
     "attitude_deg": 0.5,  # (0.10 deg)
     "body_rate_rad_s": 1e-3,  # (1e-5 rad/s)
     "prop_speed_rad_s": 0.1,  # (0.0014 rad/s)
-    "quaternion_norm": 2.5e-7,  # (1.2e-7 = 1 ulp of float32 at 1), every one of 60001
+    # normalising and measuring the norm each round to ~1.25 eps: 4 eps (measured 1.5 eps)
+    "quaternion_norm": 4.8e-7,  # float32 eps 1.19e-7; every one of 60001 states
 }
 
 
@@ -90,7 +91,7 @@ def test_bit_identical_runs_and_float32_flight_within_tolerance(tmp_path):
     print("float32 vs float64 after 10 minutes:", {k: float(f"{v:.3g}") for k, v in err.items()})
     bad = {k: (float(v), F32_TOLERANCE[k]) for k, v in err.items() if not v <= F32_TOLERANCE[k]}
     assert not bad, bad
-    assert a0["qnorm_err"] <= 4.5e-16  # float64: 2 ulp
+    assert a0["qnorm_err"] <= 8.9e-16  # float64: 4 eps, as for float32
     # the flight is not trivial: 60 s of turbulence started the spiral mode
     alt = -a["flight_p_w"][:, 2]
     assert alt.max() - alt.min() > 100.0

@@ -29,7 +29,7 @@ NO_ARRAYS = {
     "flightjax": {
         "ConfigError", "DataRepairWarning", "IdentifiabilityWarning", "InputError",
         "TrimError", "SimulationError",  # exceptions and warnings
-        "load_aircraft", "loads_aircraft", "save_aircraft", "dumps_aircraft",  # config text
+        "load_aircraft", "parse_aircraft", "save_aircraft", "format_aircraft",  # config text
         "load_flight", "load_flights", "read_csv", "read_npz", "write_csv", "write_npz",
         "coefficient_names",  # names of coefficients
         "make_problem",  # the arguments of flightjax.fit, documented there

@@ -6,8 +6,13 @@ import numpy as np
 import pytest
 from jax.test_util import check_grads
 
+from flightjax._physics.engine import (
+    RHO_SEA_LEVEL,
+    PistonEngine,
+    engine_power_available,
+    engine_torque,
+)
 from flightjax._validation import InputError
-from flightjax.engine import RHO_SEA_LEVEL, PistonEngine, engine_power_available, engine_torque
 
 ENGINE = PistonEngine(power_sl=150e3, omega_stall=60.0, idle_fraction=0.05, friction=0.0)
 
@@ -34,7 +39,8 @@ def test_torque_finite_and_c1_at_low_speed():
         return engine_torque(ENGINE, 1.0, w, RHO_SEA_LEVEL)
 
     np.testing.assert_allclose(float(tau(0.0)), 1.5 * 150e3 / 60.0, rtol=1e-14)
-    assert float(jax.grad(tau)(0.0)) == 0.0  # flat at rest
+    # flat at rest: -P/ws^2 + (P/(2 ws^3)) 2 ws cancel to rounding
+    assert abs(float(jax.grad(tau)(0.0))) <= 4 * 2.2e-16 * 150e3 / 60.0**2
     assert float(tau(-5.0)) == float(tau(0.0))  # omega < 0 treated as 0
     ws = 60.0
     d_lo = jax.grad(tau)(ws * (1 - 1e-12))
@@ -85,7 +91,7 @@ def test_stack():
 
 
 def test_density_lapse_zero_is_an_electric_motor():
-    from flightjax.engine import PistonEngine, engine_power_available
+    from flightjax._physics.engine import PistonEngine, engine_power_available
 
     piston = PistonEngine(1000.0)
     electric = PistonEngine(1000.0, density_lapse=0.0, idle_fraction=0.0)

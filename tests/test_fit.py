@@ -13,9 +13,9 @@ import pytest
 
 import flightjax as fj
 from flightjax import manoeuvres as mn
-from flightjax.fit import IdentifiabilityWarning, fit, make_problem
-from flightjax.parameters import Param, ParameterSpace, coefficient_names
-from flightjax.twin import SENSOR_NOISE, synthetic_flight
+from flightjax._identification.fit import IdentifiabilityWarning, fit, make_problem
+from flightjax._identification.parameters import Param, ParameterSpace, coefficient_names
+from flightjax._identification.twin import SENSOR_NOISE, synthetic_flight
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 SELECT = ["wing*.c0", "wing*.cz", "wing*.stall_peak", "prop.J0"]
@@ -108,7 +108,7 @@ def test_twin_output_error_recovers_truth_within_three_standard_errors(c172, sta
     assert res.loss_history[-1] < 1e-2 * res.loss_history[0]
     # with weights equal to the noise, the normalised loss is ~ 1/2
     assert 0.3 < res.loss_history[-1] < 0.7
-    refit = fj.loads_aircraft(fj.dumps_aircraft(res.aircraft)).aircraft  # saves and loads
+    refit = fj.parse_aircraft(fj.format_aircraft(res.aircraft)).aircraft  # saves and loads
     np.testing.assert_array_equal(refit.surfaces.c0, res.aircraft.surfaces.c0)
 
 
@@ -166,7 +166,7 @@ def test_diverging_fit_stops_and_keeps_the_best(c172, stall_data):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", IdentifiabilityWarning)
         res = fit(ac, short, ["wing*.c0"], method="equation_error", optimizer=optax.sgd(1e6),
-                  steps=20, chunk=2, weights=WEIGHTS)
+                  steps=20, iterations_per_call=2, weights=WEIGHTS)
     assert res.status == "diverged" and "keeping the best" in res.message
     assert np.all(np.isfinite(res.theta))
     assert res.loss_history[-1] <= res.loss_history[0]
@@ -177,7 +177,7 @@ def test_diverging_fit_stops_and_keeps_the_best(c172, stall_data):
 def test_standard_errors_agree_with_scatter_over_20_noise_seeds(c172):
     """20 noise realisations of the same twin flight, fitted at once (vmap over the data):
     the spread of the estimates matches the reported standard errors within 1.5x."""
-    from flightjax.fit import covariance, lm_solve
+    from flightjax._identification.fit import covariance, lm_solve
 
     ac, r = c172
     flights = [synthetic_flight(ac, r.state, r.controls, _manoeuvre(True), 26.0, 0.02,
@@ -237,20 +237,21 @@ def test_a_second_fit_of_the_same_model_reuses_the_compiled_solver(c172, stall_d
     """Fits of one model (aircraft by value, selection, method, dt, weights) to other data
     of the same length run the programs compiled for the first; anything that changes the
     model makes new ones, so a changed aircraft is never fitted with a stale program."""
-    from flightjax.fit import _RESIDUAL_FUNCTIONS, TRACE_COUNTS
+    from flightjax._identification.fit import lm_solve
+    from flightjax._identification.problem import _RESIDUAL_FUNCTIONS
 
     ac, r = c172
     d1, d2 = stall_data.crop(0.0, 4.0), stall_data.crop(4.0, 8.0)
     d2 = d2.replace(t=d2.t - d2.t[0])
     sel = ["wing*.c0", "wing*.cz"]
     first = fit(ac, d1, sel, steps=5, weights=WEIGHTS)
-    traces = TRACE_COUNTS["lm_solve"]
+    traces = eqx.debug.get_num_traces(lm_solve)
     again = fit(ac, d2, sel, steps=5, weights=WEIGHTS)
-    assert TRACE_COUNTS["lm_solve"] == traces  # no retrace, no recompile
+    assert eqx.debug.get_num_traces(lm_solve) == traces  # no retrace, no recompile
     # the same as building everything afresh (same program, so bit for bit)
     _RESIDUAL_FUNCTIONS.clear()
     fresh = fit(ac, d2, sel, steps=5, weights=WEIGHTS)
-    assert TRACE_COUNTS["lm_solve"] > traces
+    assert eqx.debug.get_num_traces(lm_solve) > traces
     np.testing.assert_array_equal(again.theta, fresh.theta)
     assert again.loss_history == fresh.loss_history
     assert not np.array_equal(again.theta, first.theta)  # other data: another result
@@ -284,7 +285,7 @@ def test_fits_report_convergence_where_the_loss_and_step_stop_changing(c172):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", IdentifiabilityWarning)
         adam = fit(ac, data, ["wing*.c0"], method="equation_error", optimizer=stops,
-                   theta0=np.log([1.1]), steps=200, chunk=4)
+                   theta0=np.log([1.1]), steps=200, iterations_per_call=4)
     assert adam.status == "converged", adam.message
     # iteration k + 1 evaluates the point of iteration k again: history[0..k+1]
     assert len(adam.loss_history) == k + 2, (k, adam.loss_history)
@@ -294,7 +295,7 @@ def test_fits_report_convergence_where_the_loss_and_step_stop_changing(c172):
     sel = ["wing*.cz0"]
     pb = make_problem(ac, data, sel, method="equation_error")
     theta0 = jnp.array([0.05])
-    lm = fit(ac, data, sel, method="equation_error", theta0=theta0, steps=40, chunk=3)
+    lm = fit(ac, data, sel, method="equation_error", theta0=theta0, steps=40, iterations_per_call=3)
     assert lm.status == "converged", lm.message
     assert len(lm.loss_history) - 1 <= 8, lm.loss_history
     # linear residuals: one undamped Gauss-Newton step from anywhere is the solution

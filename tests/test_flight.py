@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import flightjax as fj
-from flightjax.rotations import quat_to_euler
+from flightjax._physics.rotations import quat_to_euler
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -114,7 +114,7 @@ def test_stall_near_configured_angle(trimmed):
         v_air_b = -jnp.stack([jnp.cos(alpha), 0.0, jnp.sin(alpha)])
         state = fj.State(jnp.zeros(3), -v_air_b, jnp.array([1.0, 0, 0, 0]), jnp.zeros(3),
                          jnp.zeros(ac.n_propellers), jnp.zeros(ac.n_propellers))
-        ld = fj.loads(ac, mp, state, fj.Controls(), jnp.zeros(3))
+        ld = fj.aircraft_loads(ac, mp, state, fj.Controls(), jnp.zeros(3))
         # lift is perpendicular to the airflow, positive up (-z at alpha = 0)
         return -(ld.force_b[2] * jnp.cos(alpha) - ld.force_b[0] * jnp.sin(alpha))
 
@@ -205,5 +205,7 @@ def test_uniform_wind_is_a_galilean_shift_and_time_series_wind_is_used():
     # a gust in the time series changes the flight, and only after it starts
     gust = jnp.zeros((n, 3)).at[150:, 2].set(-2.0)  # updraft from step 150
     gusty = fj.simulate(cfg.aircraft, r.state, 0.01, n, controls=r.controls, wind_w=gust)
-    np.testing.assert_allclose(gusty.p_w[:151], still.p_w[:151], atol=1e-12)
+    # constant wind and a wind series are different programs: equal to rounding (150 steps x
+    # 4 stage sums x ulp(100 m) ~ 1e-11); a leaked gust would show at O(1e-3) m
+    np.testing.assert_allclose(gusty.p_w[:151], still.p_w[:151], atol=1e-10)
     assert float(gusty.omega_b[-1, 1]) != pytest.approx(float(still.omega_b[-1, 1]), abs=1e-4)

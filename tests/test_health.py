@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 import flightjax as fj
-from flightjax.health import ENVELOPE_LIMITS, TRACE_COUNTS
+from flightjax._rollout.health import ENVELOPE_LIMITS
+from flightjax._rollout.rollout import rollout
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 N = 40
@@ -27,9 +28,14 @@ def _stack(*trees):
     return jax.tree.map(lambda *x: jnp.stack(x), *trees)
 
 
-def _leaves_equal(a, b):
-    return all(np.array_equal(np.asarray(x), np.asarray(y))
-               for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True))
+def _leaves_close(a, b):
+    """Equal to rounding: 40 steps x 4 stages x ~10 roundings x eps 2.2e-16 ~ 1e-13 of
+    each leaf's scale (a stable glide: no growth)."""
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
+        x, y = np.asarray(x), np.asarray(y)
+        np.testing.assert_allclose(x, y, rtol=1e-12,
+                                   atol=1e-12 * float(np.max(np.abs(y), initial=0.0)))
+    return True
 
 
 def test_healthy_flight_status_and_same_trajectory_as_simulate(glider):
@@ -39,7 +45,8 @@ def test_healthy_flight_status_and_same_trajectory_as_simulate(glider):
     assert int(status.first_bad_step) == -1 and int(status.first_out_of_envelope_step) == -1
     assert int(status.envelope_flags) == 0
     assert status.first_bad_step.dtype == jnp.int32
-    assert _leaves_equal(traj, fj.simulate(ac, r.state, 0.01, N, r.controls))
+    # another compiled program (it masks tangents and checks finiteness): equal to rounding
+    assert _leaves_close(traj, fj.simulate(ac, r.state, 0.01, N, r.controls))
 
 
 def test_diverging_aircraft_is_held_and_does_not_spoil_the_batch(glider):
@@ -47,7 +54,8 @@ def test_diverging_aircraft_is_held_and_does_not_spoil_the_batch(glider):
     diverges; the others fly exactly as they would alone."""
     ac, r = glider
     dts = jnp.array([0.01, 0.5, 0.02])
-    trajs, status = jax.vmap(lambda d: fj.simulate_with_status(ac, r.state, d, N,
+    s0 = _seeded(r.state)
+    trajs, status = jax.vmap(lambda d: fj.simulate_with_status(ac, s0, d, N,
                                                                r.controls))(dts)
     np.testing.assert_array_equal(status.finite, [True, False, True])
     k = int(status.first_bad_step[1])
@@ -58,12 +66,21 @@ def test_diverging_aircraft_is_held_and_does_not_spoil_the_batch(glider):
     for leaf in jax.tree.leaves(held):
         np.testing.assert_array_equal(leaf[k:], np.broadcast_to(leaf[k - 1], leaf[k:].shape))
     for i in (0, 2):
-        alone = fj.simulate(ac, r.state, float(dts[i]), N, r.controls)
+        alone = fj.simulate(ac, s0, float(dts[i]), N, r.controls)
         for x, y in zip(jax.tree.leaves(jax.tree.map(lambda x, i=i: x[i], trajs)),
                         jax.tree.leaves(alone), strict=True):
             np.testing.assert_allclose(x, y, rtol=1e-12, atol=1e-12)
     assert float(jnp.mean(trajs.p_w[:, -1, 2])) == pytest.approx(
         float(jnp.mean(trajs.p_w[:, -1, 2])))  # a reduction over the batch is finite
+
+
+def _seeded(state):
+    """The trimmed state with a 1e-9 rad/s perturbation of the body rates: at dt = 0.5 s
+    RK4 is unstable, and from an exact trim the growing mode would be seeded by rounding
+    (which differs between CPUs: other limits are broken first); a perturbation ten million
+    times the rounding makes the divergence the same everywhere (first non-finite state at
+    step 8, the envelope left at step 7 on airspeed and body rate)."""
+    return eqx.tree_at(lambda s: s.omega_b, state, state.omega_b + 1e-9)
 
 
 def _fleet_losses(glider):
@@ -107,12 +124,12 @@ def _held_case(glider):
     ac, r = glider
 
     def traj(v0):
-        s = eqx.tree_at(lambda s: s.v_w, r.state, v0)
+        s = eqx.tree_at(lambda s: s.v_w, _seeded(r.state), v0)
         tr, st = fj.simulate_with_status(ac, s, 0.5, N, r.controls)  # RK4 unstable
         return tr.p_w[:, 2], st.first_bad_step
 
     k = int(traj(r.state.v_w)[1])
-    assert 1 < k < N
+    assert 6 < k < N  # leaves an early part to compare the modes on
     return (lambda v: traj(v)[0]), r.state.v_w, k
 
 
@@ -137,7 +154,7 @@ def test_envelope_exit_is_reported_with_the_limit_and_no_recompile(glider):
     dive = fj.Controls(elevator=-1.0)
     _, st = fj.simulate_with_status(ac, r.state, 0.05, N, dive,
                                     envelope=fj.Envelope(max_airspeed=28.0))
-    n_traces = TRACE_COUNTS["simulate_with_status"]
+    n_traces = eqx.debug.get_num_traces(rollout)
     assert bool(st.finite) and not bool(st.envelope_ok)
     k = int(st.first_out_of_envelope_step)
     assert k > 0 and int(st.envelope_flags) == 1  # airspeed only
@@ -146,7 +163,7 @@ def test_envelope_exit_is_reported_with_the_limit_and_no_recompile(glider):
     assert bool(st2.envelope_ok)
     high = eqx.tree_at(lambda s: s.p_w, r.state, jnp.array([0.0, 0.0, -25000.0]))
     _, st3 = fj.simulate_with_status(ac, high, 0.05, N, dive)
-    assert TRACE_COUNTS["simulate_with_status"] == n_traces  # limits are traced leaves
+    assert eqx.debug.get_num_traces(rollout) == n_traces  # limits are traced leaves
     assert int(st3.first_out_of_envelope_step) == 0
     assert ENVELOPE_LIMITS[int(st3.envelope_flags).bit_length() - 1] == "altitude"
 
@@ -156,9 +173,10 @@ def test_checked_mode_names_the_step_and_the_aircraft(glider):
     traj = fj.simulate_checked(ac, r.state, 0.01, N, r.controls)
     assert traj.p_w.shape == (N + 1, 3)
     with pytest.raises(fj.SimulationError, match=r"^the rollout failed:\n  aircraft: left "
-                       r"the valid envelope at step \d+ \(t = [0-9.]+ s\) \(body rate beyond "
-                       r"its limit\); diverged at step \d+ \(t = [0-9.]+ s\)"):
-        fj.simulate_checked(ac, r.state, 0.5, N, r.controls)
+                       r"the valid envelope at step \d+ \(t = [0-9.]+ s\) \([a-z, ]*body "
+                       r"rate[a-z, ]* beyond its limit\); diverged at step \d+ "
+                       r"\(t = [0-9.]+ s\)"):
+        fj.simulate_checked(ac, _seeded(r.state), 0.5, N, r.controls)
     fleet = jax.vmap(lambda m: eqx.tree_at(lambda a: a.masses, ac, ac.masses * m))(
         jnp.array([1.0, 1.0, 0.01, 1.0]))  # the light one diverges
     with pytest.raises(fj.SimulationError, match=r"1 of 4 aircraft failed:\n  aircraft 2: "

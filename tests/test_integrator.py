@@ -9,7 +9,7 @@ import pytest
 from jax.test_util import check_grads
 
 import flightjax as fj
-from flightjax.integrator import rk4_step_looped
+from flightjax._rollout.integrator import rk4_step_looped
 
 from .helpers import principal_body
 
@@ -44,7 +44,9 @@ def test_looped_stages_equal_the_unrolled_step_and_their_gradients():
         step = functools.partial(rk4_step_looped, remat=remat)
         got = step(f, y, 0.1)
         for k in y:
-            np.testing.assert_allclose(got[k], ref[k], rtol=1e-15, atol=1e-15)
+            # an eager step against a compiled loop (which may fuse y + a k into an FMA):
+            # a few ulp; a wrong stage shows at O(dt) >= 1e-4
+            np.testing.assert_allclose(got[k], ref[k], rtol=1e-13, atol=1e-13)
 
         def loss(y, step=step):
             out = step(f, y, 0.1)

@@ -14,7 +14,7 @@ import flightjax as fj  # noqa: E402
 from flightjax import jsbsim as fjs  # noqa: E402
 from flightjax import manoeuvres as mn  # noqa: E402
 from flightjax import rotations as rot  # noqa: E402
-from flightjax.data_io import read_csv, write_csv  # noqa: E402
+from flightjax._io.flight_files import read_csv, write_csv  # noqa: E402
 
 DT = 1 / 120
 OMEGA_EARTH = 7.292115e-5  # rad/s

@@ -4,7 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from flightjax import _lm
+from flightjax._solvers import levenberg_marquardt as _lm
 
 
 def _dense(residuals):

@@ -7,8 +7,8 @@ import pytest
 
 import flightjax as fj
 from flightjax import manoeuvres as mn
-from flightjax.data import FlightData
-from flightjax.oscillation import fit_damped_oscillation, phugoid_fit
+from flightjax._analysis.oscillation import fit_damped_oscillation, phugoid_fit
+from flightjax._io.flight_data import FlightData
 
 DT = 0.1
 

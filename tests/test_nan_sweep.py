@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 import flightjax as fj
-from flightjax.propeller import Propeller, propeller_forces
+from flightjax._physics.propeller import Propeller, propeller_forces
 
 from . import nan_sweep as ns
 from .helpers import record_count

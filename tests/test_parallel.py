@@ -1,17 +1,10 @@
 """Batched kernel, simulate_batch, sharding over devices, the compilation cache.
 
-Equality with the reference implementation (``state_derivative``, ``simulate``) is checked
-in float64 to 1e-12 relative: the batched kernel evaluates the same formulas in a different
-order (matrix products over the batch, precomputed stall constants, exp(y log x) for the
-atmosphere's power law), so it agrees to rounding, not bitwise.
-
-Sharded runs: with one aircraft shared by the batch, 4 devices give bitwise the results of
-running each device's 16 aircraft alone on one device (the same per-device program; every
-aircraft is computed on its own lane by the same operations). With a batch of aircraft they
-agree to about 1e-15 but not bitwise: the per-aircraft constants are bitwise equal, but XLA
-compiles the 4-partition program's per-lane surface path differently from the one-device
-program (observed: up to 1.1e-15 m/s in v_w after 50 steps), so that case, and every
-comparison across different chunk layouts, is checked to 1e-12 relative in float64.
+Equality with the oracle (``tests/oracle.py``) and across layouts (one aircraft, a batch of
+lanes, chunks, devices) is checked in float64 to 1e-12 relative: these are different
+compiled programs (matrix products over the batch, precomputed stall constants,
+exp(y log x) for the atmosphere's power law, other partitions and fusions), which agree to
+rounding, not bitwise; XLA promises no more (docs/reliability.md, "Determinism").
 """
 
 import functools
@@ -29,8 +22,9 @@ import numpy as np
 import pytest
 
 import flightjax as fj
-from flightjax import batched as bk
-from flightjax import parallel
+from flightjax._analysis.sweep import _polar_traced
+from flightjax._physics import derivative as bk
+from flightjax._rollout.rollout import rollout
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 RTOL = 1e-12
@@ -184,7 +178,7 @@ def test_simulate_batch_matches_simulate():
     # recorded every 5th step; a batch of aircraft; constant controls shared by the batch
     fleet = _fleet(ac, B, rng)
     out = fj.simulate_batch(fleet, states, 0.01, n, controls=r.controls, save_every=5,
-                            chunk=4)
+                            aircraft_per_chunk=4)
     ref = jax.vmap(lambda a, s: fj.simulate(a, s, 0.01, n, controls=r.controls))(fleet, states)
     _assert_close(out, jax.tree.map(lambda x: x[:, ::5], ref), rtol=1e-11, what="fleet")
     # one aircraft: the single-lane layout
@@ -222,10 +216,10 @@ def test_no_retrace_for_new_values():
     r = fj.trim(ac, 16.0, 100.0)
     states = jax.tree.map(lambda x: jnp.broadcast_to(x, (8,) + x.shape), r.state)
     fj.simulate_batch(ac, states, 0.01, 7, controls=r.controls)
-    n = parallel.TRACE_COUNTS["simulate_batch"]
+    n = eqx.debug.get_num_traces(rollout)
     moved = eqx.tree_at(lambda s: s.p_w, states, states.p_w + 1.0)
     fj.simulate_batch(ac, moved, 0.02, 7, controls=fj.Controls(throttle=0.3))
-    assert parallel.TRACE_COUNTS["simulate_batch"] == n
+    assert eqx.debug.get_num_traces(rollout) == n
 
 
 def test_polar_batch_equals_polar_and_does_not_retrace_for_new_values():
@@ -235,14 +229,14 @@ def test_polar_batch_equals_polar_and_does_not_retrace_for_new_values():
     alpha = jnp.radians(jnp.linspace(-10.0, 30.0, 21))
     cg = ac.mass_properties().cg_b
     fj.polar_batch(s, alpha, cg_b=cg, ref_area=2.0)
-    n = parallel.TRACE_COUNTS["polar_batch"]
+    n = eqx.debug.get_num_traces(_polar_traced)
     cg5 = cg + jnp.linspace(-0.1, 0.1, 5)[:, None] * jnp.array([1.0, 0.0, 0.0])
     for kw in (dict(cg_b=cg, ref_area=3.0), dict(cg_b=cg5, ref_area=3.0)):
         pb = fj.polar_batch(s, alpha + 0.01, 0.05, **kw)
         p1 = fj.polar(s, alpha + 0.01, 0.05, batch_ndim=1, **kw)
         for k in ("CL", "CD", "Cm", "CY", "Cl", "Cn"):
             np.testing.assert_allclose(getattr(pb, k), getattr(p1, k), rtol=1e-12, atol=1e-14)
-    assert parallel.TRACE_COUNTS["polar_batch"] == n + 1  # only for the per-config cg_b
+    assert eqx.debug.get_num_traces(_polar_traced) == n + 1  # only for the per-config cg_b
     with pytest.raises(fj.InputError, match="ref_area: must be > 0"):
         fj.polar_batch(s, alpha, ref_area=-1.0)
     with pytest.raises(fj.InputError, match="alpha"):
@@ -267,6 +261,13 @@ def test_bad_inputs_raise(kwargs, match):
     args = dict(dt=0.01, n_steps=10) | kwargs
     with pytest.raises(fj.InputError, match=match):
         fj.simulate_batch(ac, s, **args)
+
+
+def _other_xla_flags() -> str:
+    """This process's XLA_FLAGS without a host device count: subprocesses keep the flags a
+    run was started with (e.g. ``--xla_cpu_max_isa=AVX``, to test another x86-64 CPU)."""
+    return " ".join(f for f in os.environ.get("XLA_FLAGS", "").split()
+                    if "xla_force_host_platform_device_count" not in f)
 
 
 _SHARDED = textwrap.dedent("""
@@ -295,7 +296,8 @@ _SHARDED = textwrap.dedent("""
         alone = [fj.simulate_batch(part(a, i), part(states, i), 0.01, n, controls=r.controls,
                                    devices=1) for i in range(4)]
         # all 64 on one device (chunks of 16 in a loop: a different program)
-        other = fj.simulate_batch(a, states, 0.01, n, controls=r.controls, devices=1, chunk=16)
+        other = fj.simulate_batch(a, states, 0.01, n, controls=r.controls, devices=1,
+                                  aircraft_per_chunk=16)
         for k in ("p_w", "v_w", "q_wb", "omega_b", "prop_omega"):
             x = np.asarray(getattr(four, k))
             y = np.concatenate([np.asarray(getattr(t, k)) for t in alone])
@@ -306,7 +308,7 @@ _SHARDED = textwrap.dedent("""
             np.testing.assert_allclose(x, y, rtol=1e-12, atol=1e-12 * np.abs(y).max())
             np.testing.assert_allclose(x, z, rtol=1e-12, atol=1e-12 * np.abs(z).max())
     # devices=None: as many devices as keep MIN_AIRCRAFT_PER_DEVICE aircraft on each
-    from flightjax.parallel import MIN_AIRCRAFT_PER_DEVICE as M, batch_mesh
+    from flightjax._rollout.batch import MIN_AIRCRAFT_PER_DEVICE as M, batch_mesh
     assert [batch_mesh(None, b).devices.size for b in (1, M - 1, M, 2 * M, 3 * M + 1, 100 * M)
             ] == [1, 1, 1, 2, 3, 4]
     assert batch_mesh().devices.size == 4
@@ -331,20 +333,22 @@ _SHARDED = textwrap.dedent("""
     # partitioner) equals the single-device solver to rounding, and really is partitioned
     import re
     from flightjax import manoeuvres as mn
-    from flightjax.fit import _sharded, fit, lm_solve, make_problem
-    from flightjax.twin import synthetic_flight
+    from flightjax._identification.fit import _sharded, fit, lm_solve, make_problem
+    from flightjax._identification.twin import synthetic_flight
     d = synthetic_flight(ac, r.state, r.controls, mn.input_3211("elevator", 0.1, 1.0, 0.7),
                          6.0, 0.02, key=jax.random.PRNGKey(3))
     sel, th0 = ["wing*.c0", "wing*.cz"], jnp.asarray([0.1, -0.1])
-    f4 = fit(ac, d, sel, steps=5, chunk=5, devices=4, theta0=th0)
+    f4 = fit(ac, d, sel, steps=5, iterations_per_call=5, devices=4, theta0=th0)
     pb1, pb4 = make_problem(ac, d, sel), _sharded(make_problem(ac, d, sel), 4)
     assert pb1.sharding is None and pb4.n_segments == 3 and pb4.sharding is not None
     th1, _, _, losses1, _ = jax.jit(lambda th, loc, arr: lm_solve(pb1, th, loc, arr, 5))(
         th0, pb1.initial_locals(), pb1.arrays)
-    np.testing.assert_allclose(f4.values, pb1.space.values(th1), rtol=1e-12)
+    # the normal equations summed in another order, through 5 LM steps (condition ~1e3):
+    # 1e-10 (measured 2e-16 in the values, 3e-15 in the losses)
+    np.testing.assert_allclose(f4.values, pb1.space.values(th1), rtol=1e-10)
     n_common = len(f4.loss_history) - 1  # the fit stops where it converged
     np.testing.assert_allclose(f4.loss_history[1:],
-                               np.asarray(losses1)[:n_common] / pb1.n_residuals, rtol=1e-12)
+                               np.asarray(losses1)[:n_common] / pb1.n_residuals, rtol=1e-10)
     assert not np.allclose(f4.values, f4.initial)  # the fit moved
     hlo = jax.jit(lambda th, loc, arr: lm_solve(pb4, th, loc, arr, 0)).lower(
         th0, pb4.initial_locals(), pb4.arrays).compile().as_text()
@@ -355,8 +359,8 @@ _SHARDED = textwrap.dedent("""
 
 
 def test_sharded_over_four_host_devices_equals_one_device():
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4",
-               JAX_PLATFORMS="cpu")
+    env = dict(os.environ, JAX_PLATFORMS="cpu",
+               XLA_FLAGS=_other_xla_flags() + " --xla_force_host_platform_device_count=4")
     out = subprocess.run([sys.executable, "-c", _SHARDED, str(ROOT / "configs" / "c172.toml")],
                          capture_output=True, text=True, env=env, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
@@ -388,7 +392,7 @@ def test_second_cli_run_loads_compiled_programs_from_the_cache(tmp_path):
 
 
 def test_cache_can_be_disabled(tmp_path, monkeypatch):
-    from flightjax import cache
+    from flightjax._io import cache
 
     monkeypatch.setenv("FLIGHTJAX_NO_CACHE", "1")
     assert cache.cache_disabled()
@@ -398,33 +402,82 @@ def test_cache_can_be_disabled(tmp_path, monkeypatch):
     assert not cache.cache_disabled()
 
 
-def _cpu_devices_in_fresh_interpreter(env_update, code="import flightjax, jax"):
-    env = dict(os.environ, JAX_PLATFORMS="cpu")
-    for k in ("XLA_FLAGS", "FLIGHTJAX_CPU_DEVICES"):
+def _fresh_interpreter(env_update, code):
+    env = dict(os.environ, JAX_PLATFORMS="cpu", XLA_FLAGS=_other_xla_flags())
+    for k in ("FLIGHTJAX_CPU_DEVICES", "JAX_NUM_CPU_DEVICES"):
         env.pop(k, None)
-    env.update(env_update)
-    return subprocess.run([sys.executable, "-c", code + "; print(len(jax.devices()))"],
-                          capture_output=True, text=True, env=env, timeout=120)
+    env.update({k: (_other_xla_flags() + " " + v if k == "XLA_FLAGS" else v)
+                for k, v in env_update.items()})
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          env=env, timeout=120)
+
+
+_IMPORT_CHANGES_NOTHING = """
+import jax
+before = dict(jax.config.values)
+import flightjax
+after = dict(jax.config.values)
+changed = sorted(k for k in before if before[k] != after[k])
+assert not changed, changed
+assert flightjax.__name__ == "flightjax"
+print(len(jax.devices()))
+"""
+
+
+@pytest.mark.parametrize("env", [{}, {"FLIGHTJAX_CPU_DEVICES": "3"},
+                                 {"XLA_FLAGS": "--xla_force_host_platform_device_count=3"}])
+def test_import_leaves_jax_config_and_devices_as_they_were(env):
+    """`import flightjax` changes no JAX option and no device count, whatever the
+    environment says (FLIGHTJAX_CPU_DEVICES takes effect only through the explicit call)."""
+    out = _fresh_interpreter(env, _IMPORT_CHANGES_NOTHING)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip() == ("3" if "XLA_FLAGS" in env else "1")
 
 
 @pytest.mark.parametrize("env, code, expect", [
-    # the default: one CPU device per usable core
-    ({}, None, str(parallel.usable_cores())),
-    ({"FLIGHTJAX_CPU_DEVICES": "3"}, None, "3"),
-    ({"FLIGHTJAX_CPU_DEVICES": "1"}, None, "1"),
-    # a count chosen already is kept
-    ({"XLA_FLAGS": "--xla_force_host_platform_device_count=3"}, None, "3"),
-    # JAX started before flightjax was imported: too late to change, left as it is
-    ({}, "import jax; jax.numpy.ones(1).block_until_ready(); import flightjax", "1"),
+    # the explicit call: one CPU device per usable core
+    ({}, "import flightjax as fj, jax; fj.configure_cpu_devices()",
+     str(fj._rollout.devices.usable_cores())),
+    ({}, "import flightjax as fj, jax; fj.configure_cpu_devices(3)", "3"),
+    ({"FLIGHTJAX_CPU_DEVICES": "3"}, "import flightjax as fj, jax; fj.configure_cpu_devices()",
+     "3"),
+    ({"FLIGHTJAX_CPU_DEVICES": "1"}, "import flightjax as fj, jax; fj.configure_cpu_devices()",
+     "1"),
+    # a count the user chose already is kept by the call without a number
+    ({"XLA_FLAGS": "--xla_force_host_platform_device_count=3"},
+     "import flightjax as fj, jax; fj.configure_cpu_devices()", "3"),
+    ({}, "import jax; jax.config.update('jax_num_cpu_devices', 2); import flightjax as fj; "
+         "fj.configure_cpu_devices()", "2"),
+    # JAX's own settings, with flightjax imported first: respected
+    ({}, "import flightjax, jax; jax.config.update('jax_num_cpu_devices', 3)", "3"),
+    # JAX started before the call, with the count asked for: nothing to do, no error
+    ({}, "import flightjax as fj, jax; jax.numpy.ones(1).block_until_ready(); "
+         "fj.configure_cpu_devices(1)", "1"),
 ])
-def test_cpu_device_count_on_import(env, code, expect):
-    out = _cpu_devices_in_fresh_interpreter(env, *([code] if code else []))
+def test_every_documented_way_to_pick_cpu_devices(env, code, expect):
+    out = _fresh_interpreter(env, code + "; print(len(jax.devices()))")
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.strip() == expect
 
 
+def test_the_command_line_takes_one_cpu_device_per_core_and_respects_the_environment(tmp_path):
+    """The `flightjax` program calls configure_cpu_devices at start-up (a program, not a
+    library import); FLIGHTJAX_CPU_DEVICES overrides the core count."""
+    code = ("import sys, jax; from flightjax._cli import main; "
+            "main(['info', sys.argv[1]]); print(len(jax.devices()))")
+    cfg = str(ROOT / "configs" / "uav.toml")
+    for env, expect in (({}, fj._rollout.devices.usable_cores()),
+                        ({"FLIGHTJAX_CPU_DEVICES": "3"}, 3)):
+        out = subprocess.run([sys.executable, "-c", code, cfg], capture_output=True,
+                             text=True, env=dict(os.environ, JAX_PLATFORMS="cpu",
+                                                 FLIGHTJAX_NO_CACHE="1", **env), timeout=300)
+        assert out.returncode == 0, out.stderr[-2000:]
+        assert out.stdout.strip().splitlines()[-1] == str(expect)
+
+
 def test_flightjax_cpu_devices_environment_variable_errors(monkeypatch):
-    out = _cpu_devices_in_fresh_interpreter({"FLIGHTJAX_CPU_DEVICES": "two"})
+    out = _fresh_interpreter({"FLIGHTJAX_CPU_DEVICES": "two"},
+                             "import flightjax as fj; fj.configure_cpu_devices()")
     assert out.returncode != 0 and "FLIGHTJAX_CPU_DEVICES: must be an integer, got 'two'" \
         in out.stderr
     # checked before JAX is asked anything, so in this (started) process too
@@ -437,7 +490,7 @@ def test_flightjax_cpu_devices_environment_variable_errors(monkeypatch):
     monkeypatch.delenv("FLIGHTJAX_CPU_DEVICES")
     have = len(jax.devices("cpu"))
     assert fj.configure_cpu_devices(have) == have
-    with pytest.raises(fj.InputError, match=f"set FLIGHTJAX_CPU_DEVICES={have + 1}"):
+    with pytest.raises(fj.InputError, match="before any JAX computation"):
         fj.configure_cpu_devices(have + 1)
 
 
@@ -470,7 +523,7 @@ _MULTIPROCESS = textwrap.dedent("""
     res["CL"] = np.asarray(multihost_utils.process_allgather(pb.CL, tiled=True))
     # an output-error fit with its segments split over both hosts
     from flightjax import manoeuvres as mn
-    from flightjax.twin import synthetic_flight
+    from flightjax._identification.twin import synthetic_flight
     d = synthetic_flight(ac, r.state, r.controls, mn.input_3211("elevator", 0.1, 1.0, 0.7),
                          6.0, 0.02, key=jax.random.PRNGKey(3))
     f = fj.fit(ac, d, ["wing*.c0"], steps=3, devices=2)
@@ -491,8 +544,8 @@ def test_two_processes_with_jax_distributed_equal_one_process(tmp_path):
         s.bind(("localhost", 0))
         port = str(s.getsockname()[1])
     env = dict(os.environ, JAX_PLATFORMS="cpu")
-    env.pop("XLA_FLAGS", None)
-    env["FLIGHTJAX_CPU_DEVICES"] = "1"  # one device per process (the default: one per core)
+    env["XLA_FLAGS"] = _other_xla_flags()
+    env.pop("FLIGHTJAX_CPU_DEVICES", None)  # one device per process: JAX's default
     cfg = str(ROOT / "configs" / "c172.toml")
     procs = [subprocess.Popen([sys.executable, "-c", _MULTIPROCESS, str(rank), port,
                                str(tmp_path / "traj.npz"), cfg], env=env, cwd=ROOT,
@@ -521,7 +574,7 @@ def test_two_processes_with_jax_distributed_equal_one_process(tmp_path):
     cl = fj.polar(s, jnp.radians(jnp.linspace(-10, 30, 41)), batch_ndim=1).CL
     np.testing.assert_allclose(got["CL"], cl, rtol=1e-12, atol=1e-14)
     from flightjax import manoeuvres as mn
-    from flightjax.twin import synthetic_flight
+    from flightjax._identification.twin import synthetic_flight
     d = synthetic_flight(ac, r.state, r.controls, mn.input_3211("elevator", 0.1, 1.0, 0.7),
                          6.0, 0.02, key=jax.random.PRNGKey(3))
     f = fj.fit(ac, d, ["wing*.c0"], steps=3)

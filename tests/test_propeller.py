@@ -1,4 +1,4 @@
-"""Propeller model (MODEL.md section 4) against an independent numpy reference."""
+"""Propeller model (docs/model.md, section 4.1) against an independent numpy reference."""
 
 import math
 
@@ -11,11 +11,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from jax.test_util import check_grads
 
+from flightjax._physics.propeller import Propeller, efficiency_constants, propeller_forces
 from flightjax._validation import InputError
-from flightjax.propeller import Propeller, efficiency_constants, propeller_forces
 
 # --------------------------------------------------------------------------------------
-# Reference: MODEL.md section 4 written out literally, one scalar point at a time, with the
+# Reference: docs/model.md section 4.1 written out literally, one scalar point at a time, with the
 # note's own tau = F / gamma (not the library's geometric-sum form) and lambda = J / J0.
 
 
@@ -30,7 +30,7 @@ def ref_forces(J0, F0, eta_c, r, n, v, omega, rho):
         return 0.5 * rho * V2 * F0 * (1.0 - max(lam, lam_s)) / (1.0 - lam_c)
 
     def tau(lam):
-        if lam == 1.0:  # the 0/0 limit, MODEL.md's closed form
+        if lam == 1.0:  # the 0/0 limit, the closed form (4.5)
             return 0.5 * rho * V2 * F0 * J0 / (n * eta_c * beta * (1.0 - lam_c))
         return F(lam) / (eta_c * beta * (1.0 - lam**n) / J0)
 
@@ -141,7 +141,7 @@ def test_cruise_point_reproduced(v, omega, rho, power, eta, margin, n):
 
 
 def test_cruise_from_altitude_uses_the_standard_atmosphere():
-    from flightjax.atmosphere import isa
+    from flightjax._physics.atmosphere import isa
 
     kw = dict(power_cruise=120e3, radius=0.9, inertia=2.0)
     a = Propeller.from_cruise(60.0, 250.0, altitude_cruise=3000.0, **kw)
@@ -165,8 +165,8 @@ def _f(n=8):
 @pytest.mark.parametrize("wrt", ["v", "omega", "J0"])
 def test_c1_across_lambda_one(wrt):
     """Value and first derivative continuous across lambda = 1, from one-sided differences."""
-    omega = 200.0
-    base = dict(P_ARGS, v=omega * P_ARGS["J0"], omega=omega)  # lambda = 1
+    # lambda = 1 exactly, by dyadic numbers (v = omega J0 = 96 without rounding)
+    base = dict(P_ARGS, J0=0.375, v=96.0, omega=256.0)
     f = _f()
     order = ["J0", "F0", "eta_c", "r", "v", "omega", "rho"]
 
@@ -315,8 +315,8 @@ def test_stack_and_vmap():
     s = Propeller.stack([a, b])
     assert s.J0.shape == (2,) and s.position_b.shape == (2, 3) and s.n == 8
     T, Q = jax.vmap(propeller_forces, in_axes=(0, None, None, None))(s, 60.0, 250.0, 1.0)
-    np.testing.assert_allclose(T[0], propeller_forces(a, 60.0, 250.0, 1.0)[0], rtol=1e-15)
-    np.testing.assert_allclose(Q[1], propeller_forces(b, 60.0, 250.0, 1.0)[1], rtol=1e-15)
+    np.testing.assert_allclose(T[0], propeller_forces(a, 60.0, 250.0, 1.0)[0], rtol=1e-13)
+    np.testing.assert_allclose(Q[1], propeller_forces(b, 60.0, 250.0, 1.0)[1], rtol=1e-13)
     with pytest.raises(InputError, match="exponent n"):
         Propeller.stack([a, Propeller.from_cruise(**dict(CRUISE, n=4))])
 

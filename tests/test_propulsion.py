@@ -6,10 +6,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from flightjax.engine import PistonEngine, engine_torque
-from flightjax.governor import effective_J0, pitch_rate
-from flightjax.propeller import Propeller, propeller_forces
-from flightjax.propulsion import propulsion_loads
+from flightjax._physics.engine import PistonEngine, engine_torque
+from flightjax._physics.governor import effective_J0, pitch_rate
+from flightjax._physics.propeller import Propeller, propeller_forces
+from flightjax._physics.propulsion import propulsion_loads
 
 CRUISE = dict(v_cruise=60.0, omega_cruise=250.0, power_cruise=120e3, radius=0.9,
               density_cruise=1.0, inertia=2.0)

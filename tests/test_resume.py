@@ -15,8 +15,8 @@ import pytest
 
 import flightjax as fj
 from flightjax import manoeuvres as mn
-from flightjax.checkpoint import CheckpointError, FitCheckpointer, load_checkpoint
-from flightjax.twin import synthetic_flight
+from flightjax._identification.checkpoint import CheckpointError, FitCheckpointer, load_checkpoint
+from flightjax._identification.twin import synthetic_flight
 
 from .helpers import record_count
 
@@ -86,10 +86,12 @@ def test_cli_fit_survives_kills_and_reaches_the_uninterrupted_result(glider_flig
                JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0")
     env.pop("JAX_ENABLE_X64", None)
 
+    # --tol 0: the fit runs its 400 steps (it must outlast two kills; the convergence
+    # test would stop Adam earlier, at a point that depends on rounding)
     def command(ck, out):
         return [sys.executable, "-m", "flightjax", "fit", "start.toml", "flight.csv",
                 "--fit", SELECT[0], "--fit", SELECT[1], "--method", "equation_error",
-                "--optimizer", "adam", "--steps", "400", "--checkpoint", ck,
+                "--optimizer", "adam", "--steps", "400", "--tol", "0", "--checkpoint", ck,
                 "--checkpoint-every", "50", "--resume", "--out", out]
 
     ref = subprocess.run(command("ref.npz", "ref.toml"), cwd=tmp_path, env=env,
@@ -124,7 +126,7 @@ def test_cli_fit_survives_kills_and_reaches_the_uninterrupted_result(glider_flig
     wrong = subprocess.run(
         [sys.executable, "-m", "flightjax", "fit", "start.toml", "other.csv", "--fit",
          SELECT[0], "--fit", SELECT[1], "--method", "equation_error", "--optimizer", "adam",
-         "--steps", "400", "--checkpoint", "ck.npz", "--resume"],
+         "--steps", "400", "--tol", "0", "--checkpoint", "ck.npz", "--resume"],
         cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
     assert wrong.returncode == 2 and "written for a different problem" in wrong.stderr
 

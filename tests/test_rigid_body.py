@@ -7,7 +7,7 @@ import pytest
 from jax.test_util import check_grads
 
 import flightjax as fj
-from flightjax.rotations import quat_to_matrix
+from flightjax._physics.rotations import quat_to_matrix
 
 from .helpers import principal_body
 

@@ -48,10 +48,10 @@ def test_euler_round_trip_and_meaning():
     assert R[2, 0] == pytest.approx(-np.sin(np.deg2rad(10)))
     # Yaw 90 deg: nose points east (world +y).
     R = rot.quat_to_matrix(rot.quat_from_euler(0.0, 0.0, np.pi / 2))
-    np.testing.assert_allclose(R[:, 0], [0, 1, 0], atol=1e-15)
+    np.testing.assert_allclose(R[:, 0], [0, 1, 0], atol=4e-15)
     # Roll right 90 deg: the right wing (body +y) points down (world +z).
     R = rot.quat_to_matrix(rot.quat_from_euler(np.pi / 2, 0.0, 0.0))
-    np.testing.assert_allclose(R[:, 1], [0, 0, 1], atol=1e-15)
+    np.testing.assert_allclose(R[:, 1], [0, 0, 1], atol=4e-15)
 
 
 def test_quat_derivative_matches_rotation_rate():

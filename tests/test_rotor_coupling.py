@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 
 import flightjax as fj
-from flightjax.engine import PistonEngine
-from flightjax.propeller import Propeller
-from flightjax.rigid_body import angular_momentum_w
-from flightjax.rotations import quat_from_euler, quat_to_euler, quat_to_matrix
+from flightjax._physics.engine import PistonEngine
+from flightjax._physics.propeller import Propeller
+from flightjax._physics.rigid_body import angular_momentum_w
+from flightjax._physics.rotations import quat_from_euler, quat_to_euler, quat_to_matrix
 
 I_P = 3.0  # kg m^2, rotor inertia
 

@@ -1,5 +1,6 @@
 """simulate: shapes, jit/vmap/grad, no retracing, validation."""
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -7,7 +8,7 @@ import pytest
 from jax.test_util import check_grads
 
 import flightjax as fj
-from flightjax.simulate import TRACE_COUNTS
+from flightjax._rollout.rollout import rollout
 
 from .helpers import principal_body
 
@@ -41,14 +42,14 @@ def test_no_retrace_for_new_values():
     ac = principal_body()
     s0 = fj.State.create(omega_b=[0.1, 0.2, 0.3])
     fj.simulate(ac, s0, 0.01, 13)
-    n = TRACE_COUNTS["simulate"]
+    n = eqx.debug.get_num_traces(rollout)
     ac2 = principal_body((1.5, 2.0, 3.0))
     s1 = fj.State.create(omega_b=[1.0, -0.5, 0.3], v_w=[3.0, 0, 0])
     fj.simulate(ac2, s1, 0.02, 13, controls=fj.Controls(throttle=0.5))
     fj.simulate(ac, s1, 0.005, 13)
-    assert TRACE_COUNTS["simulate"] == n
+    assert eqx.debug.get_num_traces(rollout) == n
     fj.simulate(ac, s1, 0.005, 14)  # a new length is a new shape: one more trace
-    assert TRACE_COUNTS["simulate"] == n + 1
+    assert eqx.debug.get_num_traces(rollout) == n + 1
 
 
 def test_vmap_over_states_and_aircraft_matches_loop():
@@ -80,7 +81,7 @@ def test_check_grads_one_step():
     def f(masses, pos, omega, v):
         a = fj.Aircraft(masses=masses, mass_positions_b=pos)
         s = fj.State(s0.p_w, v, s0.q_wb, omega, s0.prop_omega, s0.prop_pitch)
-        out = fj.step(a, s, 0.05)
+        out = fj.simulate_step(a, s, 0.05)
         return out.q_wb, out.omega_b, out.p_w
 
     check_grads(jax.jit(f), (ac.masses, ac.mass_positions_b, s0.omega_b, s0.v_w), order=2,
@@ -121,7 +122,7 @@ def test_bad_state(kwargs, match):
 
 def test_bad_simulate_inputs_raise_before_tracing():
     ac = principal_body()
-    n = TRACE_COUNTS["simulate"]
+    n = eqx.debug.get_num_traces(rollout)
     good = fj.State.create()
     bad_q = fj.State(good.p_w, good.v_w, jnp.array([0.9, 0.0, 0.0, 0.0]), good.omega_b,
                      good.prop_omega, good.prop_pitch)
@@ -139,7 +140,7 @@ def test_bad_simulate_inputs_raise_before_tracing():
         fj.simulate(ac, good, 0.01, 10, controls=fj.Controls(throttle=jnp.ones(3)))
     with pytest.raises(fj.InputError, match=r"wind_w\[0\]: must be finite"):
         fj.simulate(ac, good, 0.01, 10, wind_w=[np.nan, 0, 0])
-    assert TRACE_COUNTS["simulate"] == n
+    assert eqx.debug.get_num_traces(rollout) == n
 
 
 def test_time_varying_controls_and_wind_accepted():
@@ -149,3 +150,19 @@ def test_time_varying_controls_and_wind_accepted():
                        controls=fj.Controls(throttle=jnp.linspace(0, 1, n)),
                        wind_w=jnp.ones((n, 3)))
     assert traj.p_w.shape == (n + 1, 3)
+
+
+def test_deprecated_names_warn_and_still_work():
+    """The previous release's names, kept for one release: each warns and is the new one."""
+    import warnings
+
+    for old, new in (("step", "simulate_step"), ("loads", "aircraft_loads"),
+                     ("loads_aircraft", "parse_aircraft"),
+                     ("dumps_aircraft", "format_aircraft")):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            assert getattr(fj, old) is getattr(fj, new)
+        assert any(issubclass(w.category, DeprecationWarning) and new in str(w.message)
+                   for w in caught), old
+    with pytest.raises(AttributeError):
+        fj.no_such_name  # noqa: B018

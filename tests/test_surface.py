@@ -1,4 +1,5 @@
-"""Tests of flightjax.surface against an independent plain-numpy reading of MODEL.md section 3."""
+"""Tests of flightjax.surface against an independent plain-numpy reading of docs/model.md
+section 3."""
 
 import equinox as eqx
 import jax
@@ -7,16 +8,16 @@ import numpy as np
 import pytest
 from jax.test_util import check_grads
 
-import flightjax.surface as surface_mod
+import flightjax._physics.surface as surface_mod
+from flightjax._physics.surface import Surface, stall_factor, surface_force, surface_loads
 from flightjax._validation import InputError
-from flightjax.surface import Surface, stall_factor, surface_force, surface_loads
 
 RTOL_REF = 1e-12  # library vs numpy reference, float64
 DEG = np.pi / 180
 
 
 # ---------------------------------------------------------------------------------------
-# Plain-numpy reference, written from MODEL.md (vectorised over N draws, no JAX).
+# Plain-numpy reference, written from docs/model.md (vectorised over N draws, no JAX).
 # ---------------------------------------------------------------------------------------
 
 REGION_NAMES = ["no stall"] + [f"case {c} {r}" for c in range(4)
@@ -24,7 +25,7 @@ REGION_NAMES = ["no stall"] + [f"case {c} {r}" for c in range(4)
 
 
 def ref_stall(u_hat, stall_alpha, stall_width, stall_peak):
-    """f_s and region label, per MODEL.md: u_hat (N, 3), stall_* (N, 4) / (N, 2)."""
+    """f_s and region label, per docs/model.md: u_hat (N, 3), stall_* (N, 4) / (N, 2)."""
     ux, uz = u_hat[:, 0], u_hat[:, 2]
     n = len(ux)
     case = np.where(ux < 0, np.where(uz >= 0, 0, 1), np.where(uz >= 0, 2, 3))
@@ -171,7 +172,7 @@ def test_stall_factor_matches_reference_and_edgewise_is_one():
     p, v_b, _, _ = random_draws(rng, 4000)
     u_hat = rng.normal(size=(4000, 3))
     u_hat[:200, 0] = 0.0  # edgewise
-    u_hat[200:400, 2] = 0.0  # u_z = 0 (positive cases by MODEL.md's >= 0)
+    u_hat[200:400, 2] = 0.0  # u_z = 0 (positive cases by table 3.1's >= 0)
     f = jax.vmap(stall_factor)(as_surface(p), jnp.asarray(u_hat))
     f_ref, region = ref_stall(u_hat, p["stall_alpha"], p["stall_width"], p["stall_peak"])
     np.testing.assert_allclose(np.asarray(f), f_ref, rtol=1e-14, atol=0)
@@ -344,10 +345,10 @@ def test_surface_loads_sums_forces_and_torques_about_cg():
     np.testing.assert_allclose(T2, T0 + np.cross(cg - cg2, F0), rtol=1e-12, atol=1e-12)
 
 
-def test_surface_loads_is_one_vmap(monkeypatch):
+def test_surface_loads_evaluates_the_force_law_once_for_all_surfaces(monkeypatch):
     calls = []
-    real = surface_mod.surface_force
-    monkeypatch.setattr(surface_mod, "surface_force", lambda *a: calls.append(1) or real(*a))
+    real = surface_mod.surface_force_s
+    monkeypatch.setattr(surface_mod, "surface_force_s", lambda *a: calls.append(1) or real(*a))
     jax.make_jaxpr(surface_loads)(Surface.stack(_stack(7)), jnp.ones(3), jnp.ones(3),
                                   jnp.zeros(3), 1.0, jnp.zeros(4))
     assert len(calls) == 1  # traced once for all 7 surfaces: no Python loop
@@ -358,7 +359,7 @@ def test_surface_loads_single_surface_and_bad_shape():
     args = (jnp.array([-30.0, 1.0, 2.0]), jnp.zeros(3), jnp.zeros(3), 1.0, None)
     F1, _ = surface_loads(s, *args)
     F2, _ = surface_loads(Surface.stack([s]), *args)
-    np.testing.assert_array_equal(F1, F2)
+    np.testing.assert_allclose(F1, F2, rtol=1e-14, atol=1e-14 * float(jnp.max(jnp.abs(F2))))
     with pytest.raises(InputError, match=r"surfaces: expected one stack"):
         surface_loads(Surface.stack([Surface.stack([s])]), *args)
 

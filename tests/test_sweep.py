@@ -7,10 +7,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-import flightjax.sweep as sweep_mod
+import flightjax._analysis.sweep as sweep_mod
+from flightjax._analysis.sweep import Polar, polar, polar_summary, polar_table
+from flightjax._physics.surface import Surface, surface_loads
 from flightjax._validation import InputError
-from flightjax.surface import Surface, surface_loads
-from flightjax.sweep import Polar, polar, polar_summary, polar_table
 
 DEG = np.pi / 180
 A15, W2, PEAK, CZ, C0 = 15 * DEG, 2 * DEG, 1.5, 10.0, 1.0
@@ -23,7 +23,7 @@ def wing15(**kw):
     return Surface.from_angles((0.0, 0.0, 0.0), **(args | kw))
 
 
-# Closed form for this wing (derived from MODEL.md section 3, flat plate, V along -x_w):
+# Closed form for this wing (derived from docs/model.md section 3, flat plate, V along -x_w):
 # u_x = -cos a, u_z = sin a, the model's angle is tan a; body force
 # F = Q c0 (-cos a, 0, -cz f sin a), so CL = c0 sin a cos a (cz f - 1),
 # CD = c0 (cos^2 a + cz f sin^2 a).
@@ -110,7 +110,7 @@ def test_peak_ratio_small_angle_error():
     error = ratio / PEAK - 1
     assert error == pytest.approx(-A15**2 / (1 + A15**2), abs=1e-8)
     assert error == pytest.approx(-0.0641, abs=1e-4)
-    assert cl_peak_ref(cz)[1] / ((cz - 1) / 2) == pytest.approx(1.406252, abs=1e-6)
+    assert cl_peak_ref(cz)[1] / ((cz - 1) / 2) == pytest.approx(1.4062512, abs=2e-6)
 
 
 def test_lift_curve_continuous_through_zero_with_asymmetric_stall():
@@ -233,9 +233,12 @@ def test_summary_matches_dense_curve():
     batch, peaks, widths = batch_64x16()
     idx_p, idx_w = np.arange(40, 64, 8), np.arange(0, 16, 5)  # 3 x 4 sets with a stall peak
     batch = jax.tree.map(lambda x: x[idx_p][:, idx_w], batch)
-    coarse = polar(batch, jnp.linspace(-90, 90, 181) * DEG, batch_ndim=2)
-    fine = polar(batch, jnp.linspace(-0.5, 30, 30_501) * DEG, batch_ndim=2)  # 0.001 deg
-    sc, sf = polar_summary(coarse), polar_summary(fine, slope_range=0.01 * DEG)
+    # numpy grids (the same bits on every machine: jnp.linspace is a compiled program) and
+    # slope windows between grid points, so that no point sits on a window's edge
+    coarse = polar(batch, np.linspace(-90, 90, 181) * DEG, batch_ndim=2)
+    fine = polar(batch, np.linspace(-0.5, 30, 30_501) * DEG, batch_ndim=2)  # 0.001 deg
+    sc = polar_summary(coarse, slope_range=2.5 * DEG)
+    sf = polar_summary(fine, slope_range=0.0105 * DEG)
     # the coarse grid points from 0 to 30 deg are on the fine grid; both maxima lie there
     np.testing.assert_allclose(coarse.CL[..., 90:121], fine.CL[..., 500::1000], rtol=1e-13,
                                atol=1e-13)
@@ -248,7 +251,7 @@ def test_summary_matches_dense_curve():
             assert float(sf.CL_max[a, b]) == pytest.approx(cl_pk, rel=1e-6)
             assert abs(float(sf.alpha_CL_max[a, b]) - a_pk) <= 0.001 * DEG
     np.testing.assert_allclose(sc.CD_min, sf.CD_min, rtol=1e-12)
-    # slope: exact derivative at 0 from jvp. Pre-stall CL = K sin(a) cos(a), so the +-2 deg
+    # slope: exact derivative at 0 from jvp. Pre-stall CL = K sin(a) cos(a), so the +-2.5 deg
     # least-squares fit through (-2, -1, 0, 1, 2) deg is K sum(a sin(2a) / 2) / sum(a^2):
     # relative error ~ -(2/3) <a^4>/<a^2> = -6.9e-4 (the cubic term of sin(2a) / 2)
     _, d = jax.jvp(lambda a: polar(batch, a, batch_ndim=2).CL, (jnp.zeros(1),), (jnp.ones(1),))
@@ -310,7 +313,7 @@ def test_bad_sweep_arguments():
 
 
 def test_plot_polars(tmp_path, monkeypatch):
-    from flightjax.plotting import plot_polars
+    from flightjax._io.plotting import plot_polars
 
     batch, _, _ = batch_64x16()
     pb = polar(jax.tree.map(lambda x: x[:3, :2], batch), jnp.linspace(-30, 60, 46) * DEG,

@@ -1,0 +1,238 @@
+"""Choosing which coefficients of an :class:`Aircraft` to fit, by name pattern.
+
+Every scalar coefficient has a name: ``<surface>.<field>[k]`` (``wing[2].left.c0``,
+``htail[0].right.stall_peak[1]``), ``<propeller>.<field>`` (``prop.J0``),
+``<propeller>.engine.<field>``, ``<mass>.mass`` and ``<mass>.position[k]``. A pattern
+selects names with ``*`` (any text) and ``?`` (one character); everything else, brackets
+included, is literal. A pattern without a component index (``wing*.stall_peak``) selects
+every component.
+
+A :class:`ParameterSpace` maps a small vector ``theta`` to an aircraft. Each pattern is one
+*group*; by default a group shares one parameter (a common scale factor: "every wing
+segment's ``c0`` times ``exp(theta_g)``"), which is what flight data can identify;
+``shared=False`` gives one parameter per selected coefficient. Positive coefficients are
+fitted in log space (they stay positive), control gains as scale factors too (so a shared
+factor keeps the left and right ailerons antisymmetric), signed offsets (``cz0``,
+positions) additively, and ``eta_c`` through a logit (it stays in (0, 1)).
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._physics.aircraft import Aircraft
+from .._validation import InputError
+
+__all__ = ["Param", "ParameterSpace", "coefficient_names"]
+
+# field -> transform; fields not listed cannot be fitted
+_SURFACE = {"c0": "log", "cz": "log", "cz0": "offset", "stall_alpha": "log",
+            "stall_width": "log", "stall_peak": "log", "control_gain": "log",
+            "position_b": "offset"}
+_PROPELLER = {"J0": "log", "F0": "log", "eta_c": "logit", "radius": "log",
+              "inertia": "log", "governor_gain": "log"}
+_ENGINE = {"power_sl": "log", "omega_stall": "log", "idle_fraction": "offset",
+           "friction": "offset"}
+
+
+@dataclass(frozen=True)
+class Param:
+    """A fit selection: `pattern` (see the module docstring), `shared` (one parameter for
+    the whole group), optional `bounds` (lo, hi) on the coefficient's value, and an optional
+    Gaussian `prior` (mean, std) on the coefficient's value (used in the loss)."""
+
+    pattern: str
+    shared: bool = True
+    bounds: tuple[float, float] | None = None
+    prior: tuple[float, float] | None = None
+
+
+def _regex(pattern: str) -> re.Pattern:
+    out = "".join(".*" if c == "*" else "." if c == "?" else re.escape(c) for c in pattern)
+    return re.compile(out + r"\Z")
+
+
+def _entries(aircraft: Aircraft):
+    """(name, field path, index, transform) of every fittable scalar coefficient."""
+    out = []
+
+    def add(prefix, leaf_path, leaf, names, table):
+        for field, transform in table.items():
+            a = np.asarray(getattr(leaf, field))
+            for i, name in enumerate(names):
+                sub = a[i]
+                if sub.ndim == 0:
+                    out.append((f"{name}.{field}", (*leaf_path, field), (i,), transform))
+                else:
+                    for k in range(sub.shape[0]):
+                        out.append((f"{name}.{field}[{k}]", (*leaf_path, field), (i, k),
+                                    transform))
+
+    if aircraft.surfaces is not None:
+        add("", ("surfaces",), aircraft.surfaces, aircraft.surface_names, _SURFACE)
+    if aircraft.propellers is not None:
+        add("", ("propellers",), aircraft.propellers, aircraft.propeller_names, _PROPELLER)
+    if aircraft.engines is not None:
+        add("", ("engines",), aircraft.engines,
+            [f"{n}.engine" for n in aircraft.propeller_names], _ENGINE)
+    for i, name in enumerate(aircraft.mass_names):
+        out.append((f"{name}.mass", ("masses",), (i,), "log"))
+        for k in range(3):
+            out.append((f"{name}.position[{k}]", ("mass_positions_b",), (i, k), "offset"))
+    return out
+
+
+def coefficient_names(aircraft: Aircraft) -> list[str]:
+    """The names of every coefficient that can be fitted."""
+    return [e[0] for e in _entries(aircraft)]
+
+
+def _get(tree, path):
+    for p in path:
+        tree = getattr(tree, p)
+    return tree
+
+
+class ParameterSpace:
+    """``theta`` (p,) <-> an aircraft, for the selected coefficients.
+
+    **Arguments:**
+
+    - `aircraft`: the nominal :class:`Aircraft` (the start of a fit).
+    - `selections`: patterns (str) or :class:`Param`.
+
+    Attributes: `names` (one per parameter: the pattern for a shared group, else the
+    coefficient's name), `transforms`, `members` (coefficient names of each parameter).
+    """
+
+    def __init__(self, aircraft: Aircraft, selections):
+        sels = [Param(s) if isinstance(s, str) else s for s in selections]
+        if not sels:
+            raise InputError("fit: select at least one coefficient (e.g. 'wing*.c0')")
+        entries = _entries(aircraft)
+        self.aircraft = aircraft
+        self.names, self.transforms, self.members, self.params = [], [], [], []
+        assign: dict[int, int] = {}
+        for sel in sels:
+            rx = _regex(sel.pattern)
+            hits = [j for j, e in enumerate(entries)
+                    if rx.match(e[0]) or rx.match(re.sub(r"\[\d+\]\Z", "", e[0]))]
+            if not hits:
+                near = [e[0] for e in entries if sel.pattern.split(".")[-1].split("[")[0]
+                        in e[0]][:6]
+                raise InputError(f"fit: pattern {sel.pattern!r} selects no coefficient"
+                                 + (f"; names look like {', '.join(near)}" if near else ""))
+            taken = [j for j in hits if j in assign]
+            if taken:
+                raise InputError(f"fit: {entries[taken[0]][0]!r} is selected twice (by "
+                                 f"{self.names[assign[taken[0]]]!r} and {sel.pattern!r})")
+            kinds = {entries[j][3] for j in hits}
+            if len(kinds) > 1:
+                raise InputError(f"fit: pattern {sel.pattern!r} mixes coefficients fitted "
+                                 f"differently ({', '.join(sorted(kinds))}); split it")
+            groups = [hits] if sel.shared else [[j] for j in hits]
+            for g in groups:
+                for j in g:
+                    assign[j] = len(self.names)
+                self.names.append(sel.pattern if sel.shared else entries[g[0]][0])
+                self.transforms.append(entries[g[0]][3])
+                self.members.append([entries[j][0] for j in g])
+                self.params.append(sel)
+        # per leaf: the parameter index of each element (-1: not fitted)
+        self._maps = {}
+        for j, k in assign.items():
+            _, path, idx, _ = entries[j]
+            if path not in self._maps:
+                self._maps[path] = np.full(np.shape(_get(aircraft, path)), -1, dtype=np.int32)
+            self._maps[path][idx] = k
+        self.size = len(self.names)
+
+    def initial(self):
+        """``theta`` of the nominal aircraft: zeros, shape (p,)."""
+        return jnp.zeros(self.size, dtype=jnp.result_type(float))
+
+    def apply(self, theta) -> Aircraft:
+        """The aircraft for `theta` (differentiable; jit- and vmap-friendly)."""
+        theta = jnp.asarray(theta)  # a float64 numpy theta becomes float32 without x64
+        theta_ext = jnp.concatenate([theta, jnp.zeros(1, theta.dtype)])
+        kind = np.array([{"log": 0, "offset": 1, "logit": 2}[t] for t in self.transforms]
+                        + [1])
+        ac = self.aircraft
+        for path, m in self._maps.items():
+            nominal = _get(self.aircraft, path)
+            t = theta_ext[m]
+            k = kind[m]
+            logit_nom = jnp.log(nominal) - jnp.log1p(-jnp.minimum(nominal, 1 - 1e-12))
+            value = jnp.where(k == 0, nominal * jnp.exp(t), jnp.where(
+                k == 1, nominal + t, jax.nn.sigmoid(logit_nom + t)))
+            value = jnp.where(m >= 0, value, nominal)
+            ac = _set(ac, path, value)
+        return ac
+
+    def representatives(self) -> list[str]:
+        """For each parameter, the member whose value :meth:`values` reports: the first
+        one with a nonzero nominal value (a scale factor leaves zeros at zero, e.g. the
+        aileron gain of an inboard segment), else the first."""
+        lookup = {e[0]: (e[1], e[2]) for e in _entries(self.aircraft)}
+        out = []
+        for m in self.members:
+            nonzero = [n for n in m if float(np.asarray(
+                _get(self.aircraft, lookup[n][0]))[lookup[n][1]]) != 0.0]
+            out.append(nonzero[0] if nonzero else m[0])
+        return out
+
+    def values(self, theta) -> np.ndarray:
+        """Representative coefficient value of each parameter, (p,) (see
+        :meth:`representatives`)."""
+        ac = self.apply(theta)
+        lookup = {e[0]: (e[1], e[2]) for e in _entries(self.aircraft)}
+        return np.array([float(np.asarray(_get(ac, lookup[n][0]))[lookup[n][1]])
+                         for n in self.representatives()])
+
+    def value_jacobian(self, theta) -> np.ndarray:
+        """d(value)/d(theta) of each parameter's representative value (diagonal), (p,)."""
+        v = self.values(theta)
+        t = np.asarray(theta)
+        return np.array([val if tr == "log" else 1.0 if tr == "offset" else val * (1 - val)
+                         for val, tr, _ in zip(v, self.transforms, t, strict=True)])
+
+    def prior_residuals(self, theta):
+        """Residuals ``(value - mean) / std`` of the parameters that carry a prior."""
+        out = []
+        for i, p in enumerate(self.params):
+            if p.prior is not None:
+                mean, std = p.prior
+                nominal = self.values(jnp.zeros(self.size))[i]
+                tr = self.transforms[i]
+                val = (nominal * jnp.exp(theta[i]) if tr == "log" else nominal + theta[i]
+                       if tr == "offset" else jax.nn.sigmoid(
+                           jnp.log(nominal / (1 - nominal)) + theta[i]))
+                out.append((val - mean) / std)
+        return jnp.stack(out) if out else jnp.zeros(0, dtype=jnp.result_type(float))
+
+    def clip(self, theta):
+        """Project `theta` into the parameters' bounds (on the values)."""
+        lo = np.full(self.size, -np.inf)
+        hi = np.full(self.size, np.inf)
+        nominal = self.values(np.zeros(self.size))
+        for i, p in enumerate(self.params):
+            if p.bounds is None:
+                continue
+            a, b = p.bounds
+            tr = self.transforms[i]
+            if tr == "log":
+                lo[i], hi[i] = np.log(max(a, 1e-300) / nominal[i]), np.log(b / nominal[i])
+            elif tr == "offset":
+                lo[i], hi[i] = a - nominal[i], b - nominal[i]
+        return jnp.clip(theta, lo, hi)
+
+
+def _set(ac: Aircraft, path, value) -> Aircraft:
+    import equinox as eqx
+
+    return eqx.tree_at(lambda a: _get(a, path), ac, value)

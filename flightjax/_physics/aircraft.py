@@ -1,0 +1,139 @@
+"""The parameter pytree of one aircraft: point masses, surfaces, propellers and engines
+(docs/model.md, sections 2-4)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._validation import InputError, as_array, is_concrete, require_positive
+from .mass import MassProperties, _mass_properties
+
+__all__ = ["Aircraft"]
+
+
+def _n_leading(tree) -> int:
+    if tree is None:
+        return 0
+    return int(jax.tree.leaves(tree)[0].shape[0])
+
+
+class Aircraft(eqx.Module):
+    """Parameters of one aircraft. Every coefficient is an array leaf (so it can take a
+    gradient); names and counts are static. (docs/model.md, sections 1-4).
+
+    Fields:
+
+    - `masses`: ``(N,)`` kg, point masses.
+    - `mass_positions_b`: ``(N, 3)`` m, their positions in body axes (FRD) from the
+      reference point.
+    - `surfaces`: a stacked :class:`flightjax.Surface` (leaves with a leading
+      ``(n_surfaces,)`` axis), or None.
+    - `propellers`: a stacked :class:`flightjax.Propeller` (leading ``(n_propellers,)``
+      axis), or None.
+    - `engines`: a stacked :class:`flightjax.PistonEngine`, one per propeller, or None.
+    - `reference_area` (m^2), `reference_chord` (m), `reference_span` (m): the reference
+      geometry for aerodynamic coefficients (CL, CD, Cm).
+    - `mass_names`, `surface_names`, `propeller_names`: static tuples of names.
+
+    The mass properties (CG, inertia and its inverse) are derived from `masses` by
+    :meth:`mass_properties`; :func:`flightjax.simulate` computes them once per rollout, so
+    gradients with respect to masses and positions flow through them.
+    """
+
+    masses: jnp.ndarray
+    mass_positions_b: jnp.ndarray
+    surfaces: Any = None
+    propellers: Any = None
+    engines: Any = None
+    reference_area: jnp.ndarray = eqx.field(converter=jnp.asarray, default=1.0)
+    reference_chord: jnp.ndarray = eqx.field(converter=jnp.asarray, default=1.0)
+    reference_span: jnp.ndarray = eqx.field(converter=jnp.asarray, default=1.0)
+    mass_names: tuple[str, ...] = eqx.field(static=True, default=())
+    surface_names: tuple[str, ...] = eqx.field(static=True, default=())
+    propeller_names: tuple[str, ...] = eqx.field(static=True, default=())
+
+    @classmethod
+    def from_masses(cls, masses, positions_b, *, names=None, **kwargs) -> Aircraft:
+        """An aircraft made of point masses only (it falls under gravity and spins
+        torque-free); add surfaces and propellers with :meth:`replace` or the other
+        constructors.
+
+        **Arguments:**
+
+        - `masses`: ``(N,)`` kg, each > 0.
+        - `positions_b`: ``(N, 3)`` m, body axes from the reference point.
+        - `names`: optional ``N`` names of the masses (for error messages and reports).
+        - `kwargs`: other fields (`surfaces`, `propellers`, ...).
+
+        Raises :class:`flightjax.InputError` naming the field for non-positive masses,
+        non-finite positions, mismatched shapes, or masses that all lie on one line (the
+        inertia tensor is then singular and the rotation undefined).
+        """
+        masses = as_array("masses", masses, (None,))
+        positions_b = as_array("positions_b", positions_b, (masses.shape[0], 3))
+        require_positive("masses", masses)
+        if masses.shape[0] == 0:
+            raise InputError("masses: an aircraft needs at least one mass, got none")
+        if names is None:
+            names = tuple(f"mass{i}" for i in range(masses.shape[0]))
+        return cls(masses=masses, mass_positions_b=positions_b, mass_names=tuple(names),
+                   **kwargs).checked()
+
+    def checked(self) -> Aircraft:
+        """Validate the whole aircraft (concrete values only) and return it."""
+        if is_concrete(self.masses) and is_concrete(self.mass_positions_b):
+            mp = self.mass_properties()
+            inertia = np.asarray(mp.inertia_b, dtype=float)
+            if not np.all(np.isfinite(inertia)):
+                raise InputError(
+                    "masses: the inertia tensor is not finite (it overflowed: masses or "
+                    f"positions too large for {np.asarray(mp.inertia_b).dtype.name})")
+            eig = np.linalg.eigvalsh(inertia)
+            if not eig[0] > 1e-9 * max(eig[-1], 1e-300):
+                raise InputError(
+                    "masses: the inertia tensor is singular (principal moments "
+                    f"{np.array2string(eig, precision=4)} kg m^2): the masses lie on a line "
+                    "or a point; add masses off that line"
+                )
+        for field, names in (("surfaces", self.surface_names),
+                             ("propellers", self.propeller_names)):
+            n = _n_leading(getattr(self, field))
+            if names and len(names) != n:
+                raise InputError(f"{field}: {n} entries but {len(names)} names")
+        if _n_leading(self.engines) not in (0, self.n_propellers):
+            raise InputError(
+                f"engines: need one engine per propeller ({self.n_propellers}), "
+                f"got {_n_leading(self.engines)}"
+            )
+        return self
+
+    @property
+    def n_masses(self) -> int:
+        """Number of point masses (the length of ``masses``)."""
+        return int(self.masses.shape[-1])
+
+    @property
+    def n_surfaces(self) -> int:
+        """Number of aerodynamic surfaces (the stack's leading axis; 0 without)."""
+        return _n_leading(self.surfaces)
+
+    @property
+    def n_propellers(self) -> int:
+        """Number of propellers (the stack's leading axis; 0 without)."""
+        return _n_leading(self.propellers)
+
+    def mass_properties(self) -> MassProperties:
+        """Total mass, CG, inertia about the CG and its inverse (body axes); see
+        :func:`flightjax.mass_properties`."""
+        return _mass_properties(self.masses, self.mass_positions_b)
+
+    def replace(self, **changes) -> Aircraft:
+        """A copy with some fields replaced, validated."""
+        fields = {k: getattr(self, k) for k in self.__dataclass_fields__}
+        fields.update(changes)
+        return type(self)(**fields).checked()

@@ -1,0 +1,557 @@
+"""Aerodynamic surfaces: the flat-plate-with-stall force model (docs/model.md, section 3).
+
+A :class:`Surface` is a small pytree of coefficient arrays (position, orientation, drag and
+lift scales, stall shape, control gains). The force law is written once, in the kernel
+layout (:mod:`.layout`: components first, lanes last), and serves one surface, the stack
+of one aircraft and a batch of aircraft alike:
+
+1. :func:`prepare_surfaces` turns a stack (or a batch of stacks) into
+   :class:`SurfaceCoefficients`, computing what depends only on the coefficients once per
+   rollout;
+2. :func:`surface_frames` deflects the surfaces by the control inputs (once per step);
+3. :func:`surface_air_loads` maps the body's air velocity and rates to every surface's
+   air velocity, evaluates the force law (:func:`surface_force_s`, with the stall factor
+   :func:`stall_factor_s`) and sums forces and moments about the CG.
+
+:func:`stall_factor`, :func:`deflected_axes`, :func:`surface_force` and
+:func:`surface_loads` are the same kernels for one surface or one aircraft, with the
+public layout. Every kernel is branch-free and has finite gradients everywhere, including
+zero wind, edgewise flow and the stall boundaries (double-where pattern, docs/model.md,
+section 7).
+
+Frames: ``_b`` body FRD (x forward, y right, z down); ``_s`` surface (x along the chord
+towards the leading edge, y along the span, z the symmetry axis, "up").
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import NamedTuple
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .. import _validation as val
+from .controls import SURFACE_CHANNELS
+from .layout import keep, to_kernel, total
+from .linalg import cross
+from .rotations import axis_angle_matrix
+
+__all__ = ["Surface", "SurfaceCoefficients", "SurfaceFrames", "prepare_surfaces",
+           "surface_frames", "stall_factor_s", "surface_force_s", "surface_air_loads",
+           "stall_factor", "deflected_axes", "surface_force", "surface_loads",
+           "CONTROL_CHANNELS"]
+
+#: Order of the control inputs that ``Surface.control_gain`` multiplies.
+CONTROL_CHANNELS = SURFACE_CHANNELS
+
+# Airfoil defaults (YASim's Wing::newSurface): 12 deg stall both ways in forward flow,
+# 2 deg wide, peak 1.5; reverse-flow stalls "unmeasurable junk": 0.2267 rad (13 deg), sharp.
+_AIRFOIL_STALL_ALPHA = (np.deg2rad(12.0), np.deg2rad(12.0), 0.2267, 0.2267)
+_AIRFOIL_STALL_WIDTH = (np.deg2rad(2.0), np.deg2rad(2.0), 0.01, 0.01)
+_AIRFOIL_STALL_PEAK = (1.5, 1.0)
+_AIRFOIL_CZ = 10.0
+
+
+def _arr(name, x, shape):
+    # A tuple holding tracers (a constructor under vmap) is stacked first so that
+    # as_array sees one traced array.
+    if any(not val.is_concrete(leaf) for leaf in jax.tree.leaves(x)):
+        x = jnp.asarray(x)
+    return val.as_array(name, x, shape)
+
+
+class Surface(eqx.Module):
+    """One aerodynamic surface (or, with leading axes on every leaf, a stack or batch).
+    (docs/model.md, section 3).
+
+    Every field is an array leaf, so a surface can be differentiated, stacked
+    (:meth:`stack`) and batched. Shapes below are for one surface; a stack of ``n``
+    surfaces has a leading ``(n,)`` axis on every leaf (see :attr:`batch_shape`).
+
+    **Fields:**
+
+    - `position_b`: (3,) m, body FRD, relative to the aircraft reference point.
+    - `axes_b`: (3, 3) rotation ``R_s`` (surface -> body); its columns are the surface's
+      x (chord, towards the leading edge), y (span) and z ("up") axes in body coordinates.
+    - `c0`: () m^2, force scale (carries the area).
+    - `cz`: () z-force scale relative to x and y.
+    - `cz0`: () z-force offset (lift at zero angle of attack).
+    - `stall_alpha`: (4,) rad, stall angles of cases 0..3 (forward +, forward -,
+      reverse +, reverse -); 0 means "no stall" (``f_s = 1``).
+    - `stall_width`: (4,) rad, widths of the smoothed stalls.
+    - `stall_peak`: (2,) pre-stall / post-stall-45-deg lift peak ratio, (forward, reverse).
+    - `control_gain`: (4,) rad per unit input of (elevator, aileron, rudder, flaps). The
+      deflection ``delta = control_gain @ inputs`` rotates the surface about its span axis,
+      positive towards more lift (leading edge towards +z_s, like a flap going down).
+    """
+
+    position_b: jax.Array
+    axes_b: jax.Array
+    c0: jax.Array
+    cz: jax.Array
+    cz0: jax.Array
+    stall_alpha: jax.Array
+    stall_width: jax.Array
+    stall_peak: jax.Array
+    control_gain: jax.Array
+
+    def __init__(
+        self,
+        position_b,
+        axes_b,
+        *,
+        c0,
+        cz=None,
+        cz0=0.0,
+        stall_alpha=None,
+        stall_width=None,
+        stall_peak=None,
+        control_gain=(0.0, 0.0, 0.0, 0.0),
+        airfoil: bool = False,
+        name: str = "surface",
+    ):
+        """Validate and convert concrete inputs; see the class docstring for the fields.
+
+        **Arguments:** the fields, plus:
+
+        - `airfoil`: choose the defaults of `cz`, `stall_*` for an airfoil (True: ``cz =
+          10``, stalls ``(12, 12, 13, 13)`` deg, widths ``(2, 2, 0.57, 0.57)`` deg, peaks
+          ``(1.5, 1)``, as YASim's wings) or a non-airfoil (False: ``cz = 1``, no stall,
+          peaks ``(1, 1)``). Explicit arguments always win.
+        - `name`: used only in error messages (``wing_left.c0: must be >= 0, got -1.0``).
+
+        Raises `InputError` for negative `c0`, `cz` or stall angles, a zero stall width
+        where the stall angle is nonzero, peaks <= 0, non-finite values, or an `axes_b`
+        that is not a proper rotation. Checks are skipped for traced values.
+        """
+        if cz is None:
+            cz = _AIRFOIL_CZ if airfoil else 1.0
+        if stall_alpha is None:
+            stall_alpha = _AIRFOIL_STALL_ALPHA if airfoil else (0.0, 0.0, 0.0, 0.0)
+        if stall_width is None:
+            stall_width = _AIRFOIL_STALL_WIDTH if airfoil else (0.0, 0.0, 0.0, 0.0)
+        if stall_peak is None:
+            stall_peak = _AIRFOIL_STALL_PEAK if airfoil else (1.0, 1.0)
+        self.position_b = _arr(f"{name}.position_b", position_b, (3,))
+        self.axes_b = _arr(f"{name}.axes_b", axes_b, (3, 3))
+        self.c0 = _arr(f"{name}.c0", c0, ())
+        self.cz = _arr(f"{name}.cz", cz, ())
+        self.cz0 = _arr(f"{name}.cz0", cz0, ())
+        self.stall_alpha = _arr(f"{name}.stall_alpha", stall_alpha, (4,))
+        self.stall_width = _arr(f"{name}.stall_width", stall_width, (4,))
+        self.stall_peak = _arr(f"{name}.stall_peak", stall_peak, (2,))
+        self.control_gain = _arr(f"{name}.control_gain", control_gain, (4,))
+        val.require_orthonormal(f"{name}.axes_b", self.axes_b)
+        val.require_nonnegative(f"{name}.c0", self.c0)
+        val.require_nonnegative(f"{name}.cz", self.cz)
+        val.require_nonnegative(f"{name}.stall_alpha", self.stall_alpha)
+        val.require_nonnegative(f"{name}.stall_width", self.stall_width)
+        val.require_positive(f"{name}.stall_peak", self.stall_peak)
+        if val.is_concrete(self.stall_alpha) and val.is_concrete(self.stall_width):
+            a, w = np.asarray(self.stall_alpha), np.asarray(self.stall_width)
+            bad = (a != 0) & ~(w > 0)
+            if bad.any():
+                i = int(np.argmax(bad))
+                raise val.InputError(
+                    f"{name}.stall_width[{i}]: must be > 0 where the stall angle is nonzero "
+                    f"(stall width 0 with stall_alpha[{i}] = {a[i].item()!r}), "
+                    f"got {w[i].item()!r}"
+                )
+
+    @classmethod
+    def from_axes(cls, position_b, x_axis_b, z_axis_b, *, name: str = "surface", **coefficients):
+        """A surface from its chord (x) and "up" (z) axes in body coordinates.
+
+        **Arguments:**
+
+        - `position_b`: (3,) m, body frame.
+        - `x_axis_b`: (3,) unit chord axis (towards the leading edge).
+        - `z_axis_b`: (3,) unit "up" axis, perpendicular to `x_axis_b`; lift at positive
+          angle of attack points along it. A vertical fin has ``z_axis_b = (0, -1, 0)``
+          (side force to the left for wind from the right).
+        - `name`, `**coefficients`: as :class:`Surface` (``c0`` is required).
+
+        The span axis is ``y = z x x``. (The force does not depend on the sign of the span
+        axis.) Raises `InputError` unless the two axes are orthonormal to 1e-6.
+        """
+        x = _arr(f"{name}.x_axis_b", x_axis_b, (3,))
+        z = _arr(f"{name}.z_axis_b", z_axis_b, (3,))
+        if val.is_concrete(x) and val.is_concrete(z):
+            for label, v in (("x_axis_b", x), ("z_axis_b", z)):
+                n = float(np.linalg.norm(np.asarray(v)))
+                if abs(n - 1.0) > 1e-6:
+                    raise val.InputError(
+                        f"{name}.{label}: must be a unit vector, got |{label}| = {n:.6g}"
+                    )
+            dot = float(np.asarray(x) @ np.asarray(z))
+            if abs(dot) > 1e-6:
+                raise val.InputError(
+                    f"{name}.z_axis_b: must be perpendicular to x_axis_b (orthonormal axes), "
+                    f"got x_axis_b . z_axis_b = {dot:.6g}"
+                )
+        axes_b = jnp.stack([x, jnp.cross(z, x), z], axis=1)
+        return cls(position_b, axes_b, name=name, **coefficients)
+
+    @classmethod
+    def from_angles(
+        cls, position_b, *, incidence=0.0, dihedral=0.0, sweep=0.0, name: str = "surface",
+        **coefficients,
+    ):
+        """A surface from incidence, dihedral and sweep angles (rad), for a RIGHT-side surface.
+
+        At zero angles the surface lies flat: chord ``x_s = +x_b``, up ``z_s = -z_b``, span
+        ``y_s = z_s x x_s = -y_b``. Then, in this order (YASim's wing frame):
+
+        - `incidence`: rotation about the span axis, positive = leading edge up (the same
+          rotation as a positive control deflection);
+        - `sweep`: rotation about body z, positive = tip at +y_b moved aft; the chord turns
+          with it and stays perpendicular to the swept span;
+        - `dihedral`: rotation about body x, positive = tip at +y_b raised. ``pi/2`` stands
+          the surface up as a vertical fin with ``z_s = -y_b`` (force to the left, i.e. a
+          stabilising side force, for wind from the right); `sweep` then sweeps the fin aft.
+
+        ``R_s = Rx(-dihedral) @ Rz(sweep) @ R0 @ Ry_s(incidence)``: the tip direction is
+        ``(-sin L, cos L cos G, -cos L sin G)`` (L sweep, G dihedral), so the dihedral
+        is exact in front view and the sweep in the surface's own plane; the chord lies in
+        the plane of body x and the span. For the left-side twin use :meth:`mirror`. Angles
+        may be traced (the constructor works under ``vmap``).
+
+        **Arguments:** `position_b` (3,) m; the angles; `name`, `**coefficients` as
+        :class:`Surface`.
+        """
+        i = _arr(f"{name}.incidence", incidence, ())
+        d = _arr(f"{name}.dihedral", dihedral, ())
+        s = _arr(f"{name}.sweep", sweep, ())
+        dt = i.dtype
+        r0 = jnp.diag(jnp.array([1.0, -1.0, -1.0], dtype=dt))
+        ex, ez = jnp.array([1.0, 0.0, 0.0], dtype=dt), jnp.array([0.0, 0.0, 1.0], dtype=dt)
+        incid = axis_angle_matrix(jnp.array([0.0, 1.0, 0.0], dtype=dt), -i)  # about y_s
+        rx = axis_angle_matrix(ex, -d)
+        rz = axis_angle_matrix(ez, s)
+        return cls(position_b, rx @ rz @ r0 @ incid, name=name, **coefficients)
+
+    @staticmethod
+    def stack(surfaces: Sequence[Surface]) -> Surface:
+        """Stack surfaces into one `Surface` whose leaves have a leading ``(n,)`` axis."""
+        surfaces = list(surfaces)
+        if not surfaces or not all(isinstance(s, Surface) for s in surfaces):
+            raise val.InputError("Surface.stack: expected a non-empty sequence of Surface")
+        shapes = {s.batch_shape for s in surfaces}
+        if len(shapes) != 1:
+            raise val.InputError(f"Surface.stack: surfaces have different batch shapes {shapes}")
+        return jax.tree.map(lambda *xs: jnp.stack(xs), *surfaces)
+
+    @property
+    def batch_shape(self) -> tuple[int, ...]:
+        """Leading axes shared by all leaves: ``()`` for one surface, ``(n,)`` for a stack."""
+        return tuple(self.c0.shape)
+
+    def mirror(self, *, flip_aileron: bool = True) -> Surface:
+        """The mirror image across the body x-z plane (the left-side twin of a right wing).
+
+        Position ``y -> -y``; chord and up axes reflected, span axis recomputed so the frame
+        stays right-handed. Symmetric controls (elevator, flaps) deflect both twins alike;
+        with `flip_aileron` the aileron gain changes sign (ailerons act antisymmetrically).
+        Works on single and stacked surfaces.
+        """
+        m = jnp.array([1.0, -1.0, 1.0], dtype=self.axes_b.dtype)
+        axes = m[:, None] * self.axes_b * jnp.array([1.0, -1.0, 1.0], dtype=self.axes_b.dtype)
+        flip = jnp.array([1.0, -1.0 if flip_aileron else 1.0, 1.0, 1.0], self.control_gain.dtype)
+        return eqx.tree_at(
+            lambda s: (s.position_b, s.axes_b, s.control_gain),
+            self,
+            (self.position_b * m, axes, self.control_gain * flip),
+        )
+
+
+# --------------------------------------------------------------------------- the kernel
+
+
+class SurfaceCoefficients(NamedTuple):
+    """Surface coefficients in the kernel layout, per element ``(*E, *L')`` (``E``: ``()``
+    for one surface, ``(n,)`` for a stack; ``L'``: the lane shape, or size-1 lanes for
+    coefficients shared by a batch). Made by :func:`prepare_surfaces`.
+    (docs/model.md, table 3.1, section 9)
+
+    - `r_b`: ``(3, *E, *L')`` m, position relative to the CG.
+    - `axes`: ``(3, 3, *E, *L')``, ``axes[j][i]``: component ``i`` (body) of axis ``j``
+      (chord, span, up) before deflection.
+    - `gain`: ``(4, *E, *L')`` rad per unit of (elevator, aileron, rudder, flaps).
+    - `half_c0`: m^2, ``c0 / 2``; `cz`, `cz0`.
+    - `inv_w`: ``(4, *E, *L')`` 1/rad, per flow case: 1 / stall width (0: no stall).
+    - `t0`: ``(4, *E, *L')``, stall angle / stall width (0: no stall).
+    - `boost`: ``(4, *E, *L')``, the pre-stall factor ``c_s / (2 a_p)`` (1: no stall).
+    """
+
+    r_b: jax.Array
+    axes: jax.Array
+    gain: jax.Array
+    half_c0: jax.Array
+    cz: jax.Array
+    cz0: jax.Array
+    inv_w: jax.Array
+    t0: jax.Array
+    boost: jax.Array
+
+
+class SurfaceFrames(NamedTuple):
+    """Deflected surface frames of one step (:func:`surface_frames`): for each surface
+    axis ``j`` (chord, span, up) its body components `e` ``(3, 3, *E, *L)`` (``e[j][i]``)
+    and its moment arm ``m_j = r x e_j`` `m` ``(3, 3, *E, *L)``. The surface air velocity
+    is then ``u_j = e_j . v_air - m_j . omega`` and the loads ``F_b = sum_j e_j F_j``,
+    ``tau_b = sum_j m_j F_j`` (docs/model.md, equations 3.1 and 3.6)."""
+
+    e: jax.Array
+    m: jax.Array
+
+
+def prepare_surfaces(surfaces: Surface, cg_b, n_lanes: int = 0, batched: bool = False
+                     ) -> SurfaceCoefficients:
+    """:class:`SurfaceCoefficients` of one surface, a stack, or a batch of stacks.
+
+    **Arguments:**
+
+    - `surfaces`: a :class:`Surface` whose leaves are ``(*B, *E, ...)`` (``B`` one batch
+      axis if `batched`).
+    - `cg_b`: ``(3, *L')`` m, the CG in the kernel layout (or ``(3,)``).
+    - `n_lanes`, `batched`: the layout (:func:`flightjax._physics.layout.to_kernel`).
+
+    The four flow cases (docs/model.md, equation 3.3) get their stall constants here:
+    the stall angle, width and peak of each case and the positive stall angle of its flow
+    direction, so that the kernel only selects among four precomputed values.
+    """
+    def k(x, n_comp=0, reverse=False):
+        return to_kernel(x, n_comp, n_lanes, batched, reverse=reverse)
+
+    n_elem = surfaces.c0.ndim - (1 if batched else 0)
+    cg = jnp.asarray(cg_b)
+    cg = cg.reshape(cg.shape[:1] + (1,) * n_elem + cg.shape[1:])
+    sa = k(surfaces.stall_alpha, 1)
+    sw = k(surfaces.stall_width, 1)
+    sp = k(surfaces.stall_peak, 1)
+    c_s = jnp.stack([sp[0], sp[0], sp[1], sp[1]])
+    a_pos = jnp.stack([sa[0], sa[0], sa[2], sa[2]])
+    a_p = jnp.where(a_pos > 0, a_pos, sa)
+    a_p_safe = jnp.where(a_p > 0, a_p, 1.0)
+    w_safe = jnp.where(sw > 0, sw, 1.0)
+    stall = sa > 0  # a case without a stall angle has f_s = 1: boost 1, t = 0
+    inv_w = jnp.where(stall, 1.0 / w_safe, 0.0)
+    return SurfaceCoefficients(
+        r_b=k(surfaces.position_b, 1) - cg, axes=k(surfaces.axes_b, 2, reverse=True),
+        gain=k(surfaces.control_gain, 1), half_c0=0.5 * k(surfaces.c0), cz=k(surfaces.cz),
+        cz0=k(surfaces.cz0), inv_w=inv_w, t0=sa * inv_w,
+        boost=jnp.where(stall, c_s / (2 * a_p_safe), 1.0))
+
+
+def surface_frames(s: SurfaceCoefficients, inputs=None) -> SurfaceFrames:
+    """The deflected frames of one step (docs/model.md, equation 3.2).
+
+    `inputs`: ``(4, *L)`` or ``(4,)`` (elevator, aileron, rudder, flaps), or None (no
+    deflection). The deflection ``delta = gain . inputs`` turns the chord and up axes about
+    the span: ``x' = cos(delta) x + sin(delta) z``, ``z' = cos(delta) z - sin(delta) x``.
+    """
+    x, y, z = s.axes[0], s.axes[1], s.axes[2]
+    if inputs is None:
+        e = (x, y, z)
+    else:
+        u = jnp.asarray(inputs)
+        u = u.reshape(u.shape[:1] + (1,) * (s.gain.ndim - u.ndim) + u.shape[1:])
+        delta = s.gain[0] * u[0] + s.gain[1] * u[1] + s.gain[2] * u[2] + s.gain[3] * u[3]
+        c, sn = jnp.cos(delta), jnp.sin(delta)
+        c, sn = c[None], sn[None]
+        e = (c * x + sn * z, jnp.broadcast_to(y, jnp.broadcast_shapes(y.shape, c.shape)),
+             c * z - sn * x)
+    m = tuple(jnp.stack(cross(s.r_b, ej)) for ej in e)
+    return SurfaceFrames(jnp.stack(e), jnp.stack(m))
+
+
+def _flow_case(ux, uz, a):
+    """The value of the flow case of (ux, uz) among ``a[0..3]`` (docs/model.md, table
+    3.1): forward (``u_x < 0``) or reverse, positive (``u_z >= 0``) or negative."""
+    forward = ux < 0
+    positive = uz >= 0
+    return jnp.where(forward, jnp.where(positive, a[0], a[1]), jnp.where(positive, a[2], a[3]))
+
+
+def stall_factor_s(s: SurfaceCoefficients, ux, uz):
+    """The stall factor ``f_s`` (docs/model.md, equation 3.4) of air velocity components
+    ``u_x``, ``u_z`` in the surface frame (any positive multiple of the flow direction:
+    only ``alpha = |u_z / u_x|`` and the signs count), elementwise.
+
+    The four branches of the equation are folded into the smoothstep, which equals them
+    exactly at its ends (``t <= 0``: ``phi = 0``, ``f = boost``; ``t >= 1``: ``f = 1``) and
+    has zero slope there; no stall: boost 1 and ``t = 0``; edgewise flow
+    (``|u_x| <= tiny**(1/4)``, 1e-77 in float64): ``t = 1``, ``f = 1``. Branch-free with
+    finite gradients everywhere.
+    """
+    inv_w, t0, boost = (_flow_case(ux, uz, a) for a in (s.inv_w, s.t0, s.boost))
+    dtype = jnp.result_type(ux, inv_w)
+    abs_ux = jnp.abs(ux)
+    edgewise = abs_ux <= jnp.finfo(dtype).tiny ** 0.25
+    alpha = jnp.abs(uz) / jnp.where(edgewise, 1.0, abs_ux)
+    t = jnp.clip(jnp.where(edgewise, 1.0, alpha * inv_w - t0), 0.0, 1.0)
+    phi = t * t * (3 - 2 * t)
+    return boost * (1 - phi) + phi
+
+
+def surface_force_s(s: SurfaceCoefficients, u, rho):
+    """The force law (docs/model.md, equation 3.5) in the surface frame: ``(3, *E, *L)``
+    N from the air velocity ``u`` (3 components, surface frame, m/s) and density `rho`
+    (kg/m^3, broadcastable).
+
+    ``F_s = (rho/2) c0 (|u| u_x, |u| u_y, cz f_s |u| u_z + cz0 |u|^2)``: the note's
+    ``Q c0 ([u_x, u_y, cz f_s u_z] / |u| + [0, 0, cz0])`` written so that value and
+    gradients are finite (and zero) at zero wind (``|u|`` below ``tiny**(1/4)`` counts
+    as zero).
+    """
+    ux, uy, uz = u[0], u[1], u[2]
+    n2 = ux * ux + uy * uy + uz * uz
+    moving = n2 > jnp.finfo(n2.dtype).tiny ** 0.5
+    n = jnp.where(moving, jnp.sqrt(jnp.where(moving, n2, 1.0)), 0.0)
+    f = stall_factor_s(s, ux, uz)
+    qn = s.half_c0 * rho * n
+    return jnp.stack([qn * ux, qn * uy, qn * (s.cz * f * uz + s.cz0 * n)])
+
+
+def _surface_matrix(fr: SurfaceFrames):
+    """The frames as one ``(3, 6, n)`` matrix ``K``: ``u = K (v_air, -omega)``,
+    ``(F_b, tau_b) = K^T F``, when they are shared by the lanes; else None."""
+    e, m = fr.e, fr.m
+    if e.ndim == 3 or all(d == 1 for d in e.shape[3:]):
+        return jnp.concatenate([e.reshape(e.shape[:3]), m.reshape(m.shape[:3])], axis=1)
+    return None
+
+
+def surface_air_loads(s: SurfaceCoefficients, fr: SurfaceFrames, v_air, omega, rho,
+                      one=None):
+    """Force and moment about the CG of a stack of surfaces (docs/model.md, equations
+    3.1 and 3.6), as two 3-tuples of ``L``-shaped arrays.
+
+    **Arguments:** `s`, `fr` with one element axis ``(n,)``; `v_air` (3 components
+    ``L``) m/s, the air velocity relative to the CG in body axes; `omega` (3 components
+    ``L``) rad/s; `rho` ``L`` kg/m^3; `one`: :func:`flightjax._physics.layout.keep`.
+
+    Each surface maps the body "twist" ``w = (v_air, -omega)`` to its air velocity
+    ``u = K w`` and its force ``F`` back to the body loads ``K^T F`` with one 3 x 6 matrix
+    ``K`` (:class:`SurfaceFrames`). When the frames are shared by the lanes (one aircraft,
+    or controls shared by a batch) both are matrix products over the lanes, which XLA runs
+    as GEMMs; otherwise they are elementwise sums of products, materialised once.
+    """
+    lanes = jnp.shape(v_air[0])
+    K = _surface_matrix(fr)
+    if K is not None:
+        w = jnp.stack([jnp.broadcast_to(x, lanes) for x in
+                       (v_air[0], v_air[1], v_air[2], -omega[0], -omega[1], -omega[2])])
+        u = jnp.einsum("jks,k...->js...", K, w)                   # (3, n, *L)
+    else:
+        e, m = fr.e, fr.m
+        u = keep(jnp.stack([
+            e[j][0] * v_air[0] + e[j][1] * v_air[1] + e[j][2] * v_air[2]
+            - (m[j][0] * omega[0] + m[j][1] * omega[1] + m[j][2] * omega[2])
+            for j in range(3)]), one)
+    F = surface_force_s(s, u, rho)
+    if K is not None:
+        G = jnp.einsum("jks,js...->k...", K, F)
+    else:
+        F = keep(F, one)
+        G = [total(sum(M[j][i] * F[j] for j in range(3))) for M in (e, m) for i in range(3)]
+    G = [keep(jnp.reshape(g, lanes), one) for g in G]
+    return (G[0], G[1], G[2]), (G[3], G[4], G[5])
+
+
+# --------------------------------------------------------------------------- one surface
+
+
+def _one(surface: Surface):
+    """:class:`SurfaceCoefficients` of one surface or one stack, CG at the origin."""
+    return prepare_surfaces(surface, jnp.zeros(3, surface.c0.dtype))
+
+
+def stall_factor(surface: Surface, u_hat_s) -> jax.Array:
+    """The stall factor ``f_s`` of docs/model.md, equation 3.4, for one surface.
+
+    **Arguments:**
+
+    - `surface`: one (unstacked) `Surface`.
+    - `u_hat_s`: (3,) air flow direction in the surface frame. Only the ratio
+      ``alpha = |u_z / u_x|`` and the signs of ``u_x``, ``u_z`` are used, so any positive
+      multiple of the unit vector (e.g. the air velocity ``u_s`` itself) gives the same
+      result. ``|u_x| <= tiny**0.25`` (about 1e-77 in float64) counts as edgewise.
+
+    **Returns:** () the factor that multiplies ``cz * u_z``: ``c_s / (2 a_p)`` before the
+    stall, 1 after it (and for edgewise flow ``u_x = 0`` and surfaces without stall), a
+    smoothstep blend in between. Branch-free with finite gradients everywhere.
+    """
+    u = jnp.asarray(u_hat_s)
+    return stall_factor_s(_one(surface), u[0], u[2])
+
+
+def deflected_axes(surface: Surface, control_inputs=None) -> jax.Array:
+    """``R_s`` (3, 3) of one surface after its control deflection (docs/model.md,
+    equation 3.2): ``delta = control_gain @ control_inputs`` (rad);
+    ``x' = cos(delta) x + sin(delta) z``, ``z' = -sin(delta) x + cos(delta) z``,
+    ``y' = y``. `control_inputs` (4,) or None (none)."""
+    fr = surface_frames(_one(surface), control_inputs)
+    return fr.e.T
+
+
+def surface_force(surface: Surface, air_velocity_b, density, control_inputs=None) -> jax.Array:
+    """Aerodynamic force on one surface, in body axes (docs/model.md, equation 3.5).
+
+    ``u = R_s^T v``, ``Q = rho |u|^2 / 2``,
+    ``F_s = Q c0 ([u_x, u_y, cz f_s u_z] / |u| + [0, 0, cz0])``, ``F_b = R_s F_s``,
+    finite (and zero) with finite gradients at zero wind.
+
+    **Arguments:**
+
+    - `surface`: one (unstacked) `Surface`.
+    - `air_velocity_b`: (3,) m/s, velocity of the air relative to the surface, body axes.
+    - `density`: () kg/m^3.
+    - `control_inputs`: (4,) (elevator, aileron, rudder, flaps) or None for no deflection.
+
+    **Returns:** (3,) N, force in body axes.
+    """
+    s = _one(surface)
+    e = surface_frames(s, control_inputs).e
+    v = jnp.asarray(air_velocity_b)
+    u = [e[j][0] * v[0] + e[j][1] * v[1] + e[j][2] * v[2] for j in range(3)]
+    F = surface_force_s(s, u, density)
+    return jnp.stack([sum(e[j][i] * F[j] for j in range(3)) for i in range(3)])
+
+
+def surface_loads(
+    surfaces: Surface, v_air_cg_b, omega_b, cg_b, density, control_inputs=None
+) -> tuple[jax.Array, jax.Array]:
+    """Total aerodynamic force and torque about the CG of an aircraft's stacked surfaces
+    (docs/model.md, equations 3.1-3.6).
+
+    Each surface sees ``v = v_air_cg_b - omega_b x (p_s - cg_b)``; the torque is
+    ``sum (p_s - cg_b) x F_b``.
+
+    **Arguments:**
+
+    - `surfaces`: a stacked `Surface` (leaves with a leading ``(n,)`` axis); a single
+      unstacked surface is accepted as a stack of one.
+    - `v_air_cg_b`: (3,) m/s, air velocity relative to the CG, body axes
+      (``R(q)^T wind_w - v_b``).
+    - `omega_b`: (3,) rad/s, body angular velocity.
+    - `cg_b`: (3,) m, CG position in body axes.
+    - `density`: () kg/m^3.
+    - `control_inputs`: (4,) (elevator, aileron, rudder, flaps), or None for zeros.
+
+    **Returns:** `(force_b, torque_b)`, (3,) N and (3,) N m, body axes, torque about the CG.
+    """
+    if len(surfaces.batch_shape) == 0:
+        surfaces = jax.tree.map(lambda x: x[None], surfaces)
+    elif len(surfaces.batch_shape) != 1:
+        raise val.InputError(
+            f"surfaces: expected one stack of surfaces (leading shape (n,)), got leading "
+            f"shape {surfaces.batch_shape}; vmap over extra batch axes"
+        )
+    s = prepare_surfaces(surfaces, cg_b)
+    fr = surface_frames(s, control_inputs)
+    F, tau = surface_air_loads(s, fr, jnp.asarray(v_air_cg_b), jnp.asarray(omega_b), density)
+    return jnp.stack(F), jnp.stack(tau)

@@ -1,0 +1,1 @@
+"""Private: see flightjax/__init__.py for the public API."""

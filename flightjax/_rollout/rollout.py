@@ -1,0 +1,164 @@
+"""The rollout loop: fixed-step RK4 of the kernel under ``lax.scan`` (docs/model.md, section 6).
+
+One loop serves every rollout of flightjax: :func:`flightjax.simulate` (one aircraft, lane
+shape ``()``), :func:`flightjax.simulate_batch` (each chunk of a batch, ``(B,)``),
+:func:`flightjax.simulate_with_status` (with the health status), and the fits' segments.
+
+Inputs are in the kernel layout (:mod:`flightjax._physics.layout`); the controls are seven
+arrays ``(b, t)`` (throttle, elevator, aileron, rudder, flaps, prop_speed_target,
+prop_feather) and the wind ``(b, t, 3)``, with ``b`` 1 (shared by the lanes) or the lane
+count and ``t`` 1 (constant) or ``n_steps`` (one value per step, held over the step).
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from .._physics import derivative as dk
+from .._physics.layout import keep
+from .._physics.state import State
+from .health import Envelope, SimStatus, masked
+from .integrator import rk4_step, rk4_step_looped
+
+__all__ = ["rollout", "CONTROL_FIELDS"]
+
+#: The order of the control arrays of :func:`rollout`.
+CONTROL_FIELDS = ("throttle", "elevator", "aileron", "rudder", "flaps", "prop_speed_target",
+                  "prop_feather")
+
+
+def _finite_lanes(tree, n_lanes: int):
+    """Whether every component of each lane is finite: shape ``L``."""
+    oks = []
+    for x in jax.tree.leaves(tree):
+        ok = jnp.isfinite(x)
+        axes = tuple(range(ok.ndim - n_lanes))
+        oks.append(jnp.all(ok, axis=axes) if axes else ok)
+    out = oks[0]
+    for ok in oks[1:]:
+        out = out & ok
+    return out
+
+
+@eqx.debug.assert_max_traces(max_traces=None)  # counts traces: eqx.debug.get_num_traces
+def rollout(prep: dk.Prepared, y0: State, dt, ctrl, wind, *, n_lanes: int, n_steps: int,
+            save_every: int = 1, checkpoint_every: int | None = None,
+            envelope: Envelope | None = None):
+    """Roll `y0` forward `n_steps` RK4 steps of `dt`, renormalising the attitude each step.
+
+    **Arguments:**
+
+    - `prep`: :func:`flightjax._physics.derivative.prepare` of the aircraft (its `one`, if
+      set, materialises the stage values).
+    - `y0`: the initial state in the kernel layout (leaves ``(k, *L)``).
+    - `dt`: () s.
+    - `ctrl`: 7 arrays ``(b, t)`` (:data:`CONTROL_FIELDS`); `wind`: ``(b, t, 3)`` m/s.
+    - `n_lanes`: 0 (one aircraft) or 1; `n_steps`, `save_every`: static; the trajectory
+      holds every `save_every`-th state.
+    - `checkpoint_every`: None, or rematerialise the reverse pass in segments of this many
+      steps (memory ``n_steps / K + K`` instead of ``n_steps``).
+    - `envelope`: None, or an :class:`Envelope`: then each step's tangents are masked where
+      its output is not finite, a lane that diverges is held at its last finite state,
+      and a :class:`SimStatus` (lane-shaped leaves) is returned too.
+
+    **Returns:** the trajectory, leaves ``(T, k, *L)`` with ``T = n_steps // save_every +
+    1`` (the initial state first), or ``(trajectory, status)`` with an `envelope`.
+    """
+    if envelope is not None and n_lanes:
+        raise ValueError("rollout: the health status is computed for one aircraft "
+                         "(n_lanes 0); vmap it over a batch")
+
+    def at(x, k):  # (b, t) -> this step's value: () if shared by the lanes, else (b,)
+        x = x[:, k] if x.shape[1] > 1 else x[:, 0]
+        return x[0] if (x.shape[0] == 1 or not n_lanes) else x
+
+    def wind_at(wind, k):
+        w = wind[:, k] if wind.shape[1] > 1 else wind[:, 0]   # (b, 3)
+        return w[0] if (w.shape[0] == 1 or not n_lanes) else w.T
+
+    surf_series = any(x.shape[1] > 1 for x in ctrl[1:5])
+    fixed_frames = (None if surf_series
+                    else dk.frames(prep, jnp.stack([at(x, 0) for x in ctrl[1:5]])))
+
+    def one_step(args, y, k):
+        prep, ctrl, wind, dt = args
+        one = prep.one
+        # this step's controls and wind, materialised: a dynamic slice fused into the
+        # kernel's loops would keep them from being vectorised
+        c = [at(x, k) if x.shape[1] == 1 else keep(at(x, k), one) for x in ctrl]
+        if surf_series:
+            fr = dk.frames(prep, jnp.stack(c[1:5]))
+        else:
+            fr = fixed_frames if envelope is None else dk.frames(
+                prep, jnp.stack([at(x, 0) for x in ctrl[1:5]]))
+        w = wind_at(wind, k) if wind.shape[1] == 1 else keep(wind_at(wind, k), one)
+
+        def f(y):
+            return dk.derivative(prep, y, (c[0], c[5], c[6]), w, fr)
+
+        if not n_lanes:
+            # one aircraft (its surfaces are the only lanes): the unrolled stages ran
+            # faster than a loop over them (1.05e5 vs 8.6e4 steps/s, benchmarks/run.py
+            # forward section at batch 1, A/B on 2026-12-13)
+            return dk.renormalize(rk4_step(f, y, dt))
+        return dk.renormalize(rk4_step_looped(f, y, dt, remat=True))
+
+    args = (prep, ctrl, wind, dt)
+    if envelope is None:
+        def step(y, k):
+            return one_step(args, y, k)
+
+        carry0 = y0
+    else:
+        masked_step = masked(one_step)
+        i32 = jnp.int32
+        flags0 = envelope.violations(y0, wind_at(wind, 0))
+        ok0 = _finite_lanes(y0, n_lanes)
+        first_bad0 = jnp.where(ok0, i32(-1), i32(0))
+        first_env0 = jnp.where(ok0 & (flags0 != 0), i32(0), i32(-1))
+        carry0 = (y0, first_bad0, first_env0, jnp.where(first_env0 == 0, flags0, i32(0)))
+
+        def step(carry, k):
+            y, first_bad, first_env, env_flags = carry
+            new = masked_step(args, y, k)
+            diverged = first_bad >= 0
+            ok = _finite_lanes(new, n_lanes)
+            hold = diverged | ~ok
+            y = jax.tree.map(lambda a, b: jnp.where(hold, a, b), y, new)
+            first_bad = jnp.where(~diverged & ~ok, (k + 1).astype(i32), first_bad)
+            flags = envelope.violations(y, wind_at(wind, k))
+            leaves = (first_env < 0) & ok & ~diverged & (flags != 0)
+            first_env = jnp.where(leaves, (k + 1).astype(i32), first_env)
+            env_flags = jnp.where(leaves, flags, env_flags)
+            return (y, first_bad, first_env, env_flags)
+
+    def state_of(carry):
+        return carry if envelope is None else carry[0]
+
+    def record(carry, k0):
+        if save_every == 1:
+            carry = step(carry, k0)
+        else:
+            carry, _ = jax.lax.scan(lambda c, k: (step(c, k), None), carry,
+                                    k0 + jnp.arange(save_every))
+        return carry, state_of(carry)
+
+    n_rec = n_steps // save_every
+    per_group = n_rec if checkpoint_every is None else checkpoint_every // save_every
+
+    def group(carry, g):
+        return jax.lax.scan(record, carry, (g * per_group + jnp.arange(per_group)) * save_every)
+
+    if checkpoint_every is not None:
+        group = jax.checkpoint(group, prevent_cse=False)
+    carry, traj = jax.lax.scan(group, carry0, jnp.arange(n_rec // per_group))
+    traj = jax.tree.map(lambda a: a.reshape((n_rec,) + a.shape[2:]), traj)
+    traj = jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), y0, traj)
+    if envelope is None:
+        return traj
+    _, first_bad, first_env, env_flags = carry
+    return traj, SimStatus(finite=first_bad < 0, first_bad_step=first_bad,
+                           envelope_ok=first_env < 0, first_out_of_envelope_step=first_env,
+                           envelope_flags=env_flags)
