@@ -36,6 +36,13 @@ class Aircraft(eqx.Module):
     - `propellers`: a stacked :class:`flightjax.Propeller` (leading ``(n_propellers,)``
       axis), or None.
     - `engines`: a stacked :class:`flightjax.PistonEngine`, one per propeller, or None.
+    - `inertia_offset_b`: ``(3, 3)`` kg m^2, symmetric, added to the point masses'
+      inertia tensor about the CG (docs/model.md, equation 2.2a), or None (0): an inertia
+      that point masses do not give (a YASim aircraft flies with YASim's tensor, which
+      positive point masses cannot always reproduce).
+    - `control_map`: a :class:`flightjax._physics.control_map.ControlMap` (how the
+      controls move flaps, slats, spoilers and thrusters: a YASim aircraft), or None
+      (the controls act through ``Surface.control_gain`` and on every propeller).
     - `reference_area` (m^2), `reference_chord` (m), `reference_span` (m): the reference
       geometry for aerodynamic coefficients (CL, CD, Cm).
     - `mass_names`, `surface_names`, `propeller_names`: static tuples of names.
@@ -50,6 +57,8 @@ class Aircraft(eqx.Module):
     surfaces: Any = None
     propellers: Any = None
     engines: Any = None
+    control_map: Any = None
+    inertia_offset_b: Any = None
     reference_area: jnp.ndarray = eqx.field(converter=jnp.asarray, default=1.0)
     reference_chord: jnp.ndarray = eqx.field(converter=jnp.asarray, default=1.0)
     reference_span: jnp.ndarray = eqx.field(converter=jnp.asarray, default=1.0)
@@ -130,7 +139,7 @@ class Aircraft(eqx.Module):
     def mass_properties(self) -> MassProperties:
         """Total mass, CG, inertia about the CG and its inverse (body axes); see
         :func:`flightjax.mass_properties`."""
-        return _mass_properties(self.masses, self.mass_positions_b)
+        return _mass_properties(self.masses, self.mass_positions_b, self.inertia_offset_b)
 
     def replace(self, **changes) -> Aircraft:
         """A copy with some fields replaced, validated."""

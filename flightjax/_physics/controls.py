@@ -3,17 +3,24 @@
 from __future__ import annotations
 
 import dataclasses
-from typing import ClassVar
 
 import equinox as eqx
 import jax.numpy as jnp
 
 from .._validation import as_array
 
-__all__ = ["Controls", "SURFACE_CHANNELS"]
+__all__ = ["Controls", "SURFACE_CHANNELS", "surface_inputs"]
 
 #: Order of the control channels that surfaces can be tied to (``Surface.control_gain``).
 SURFACE_CHANNELS = ("elevator", "aileron", "rudder", "flaps")
+
+
+def surface_inputs(channels: dict):
+    """The four inputs of ``Surface.control_gain`` from a dict of channels, components
+    first: ``(4, *L)`` (the trims added; docs/model.md, equation 3.2)."""
+    return jnp.stack([channels["elevator"] + channels["elevator_trim"],
+                      channels["aileron"] + channels["aileron_trim"],
+                      channels["rudder"] + channels["rudder_trim"], channels["flaps"]])
 
 
 class Controls(eqx.Module):
@@ -30,10 +37,17 @@ class Controls(eqx.Module):
     - `prop_speed_target`: rad/s, the constant-speed governor's target; <= 0 means "use
       each propeller's configured target".
     - `prop_feather`: 0 (normal) .. 1 (feathered) for variable-pitch propellers.
-    """
+    - `elevator_trim`, `aileron_trim`, `rudder_trim`: -1 .. 1, added to the control's
+      input (the same signs).
+    - `spoilers`, `speedbrake`: 0 .. 1.
+    - `mixture` [1], `advance` [1] (a constant-speed propeller's speed lever, 0 .. 1 from
+      its minimum to its maximum speed), `condition` [1] (a turbine's condition lever),
+      `reheat` [0], `boost` [1] (a supercharger's boost control): engine controls.
 
-    #: The surface control channels, in the order of ``Surface.control_gain``.
-    SURFACE_CHANNELS: ClassVar[tuple[str, ...]] = SURFACE_CHANNELS
+    flightjax's own configs use the first seven (and the trims, through
+    :meth:`surface_inputs`); a YASim aircraft reads what its control map routes
+    (:class:`flightjax._physics.control_map.ControlMap`).
+    """
 
     throttle: jnp.ndarray = eqx.field(converter=jnp.asarray, default=0.0)
     elevator: jnp.ndarray = eqx.field(converter=jnp.asarray, default=0.0)
@@ -42,10 +56,25 @@ class Controls(eqx.Module):
     flaps: jnp.ndarray = eqx.field(converter=jnp.asarray, default=0.0)
     prop_speed_target: jnp.ndarray = eqx.field(converter=jnp.asarray, default=0.0)
     prop_feather: jnp.ndarray = eqx.field(converter=jnp.asarray, default=0.0)
+    elevator_trim: jnp.ndarray = eqx.field(converter=jnp.asarray, default=0.0)
+    aileron_trim: jnp.ndarray = eqx.field(converter=jnp.asarray, default=0.0)
+    rudder_trim: jnp.ndarray = eqx.field(converter=jnp.asarray, default=0.0)
+    spoilers: jnp.ndarray = eqx.field(converter=jnp.asarray, default=0.0)
+    speedbrake: jnp.ndarray = eqx.field(converter=jnp.asarray, default=0.0)
+    mixture: jnp.ndarray = eqx.field(converter=jnp.asarray, default=1.0)
+    advance: jnp.ndarray = eqx.field(converter=jnp.asarray, default=1.0)
+    condition: jnp.ndarray = eqx.field(converter=jnp.asarray, default=1.0)
+    reheat: jnp.ndarray = eqx.field(converter=jnp.asarray, default=0.0)
+    boost: jnp.ndarray = eqx.field(converter=jnp.asarray, default=1.0)
 
     def surface_inputs(self):
-        """``(..., 4)`` inputs in the order of :data:`SURFACE_CHANNELS`."""
-        return jnp.stack([self.elevator, self.aileron, self.rudder, self.flaps], axis=-1)
+        """``(..., 4)`` inputs in the order of :data:`SURFACE_CHANNELS`, the trims added
+        (docs/model.md, equation 3.2)."""
+        return jnp.moveaxis(surface_inputs(self.channels()), 0, -1)
+
+    def channels(self) -> dict:
+        """Every field by name (the channels of the control map)."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
 
     def validated(self, n_steps: int | None = None) -> Controls:
         """Return a copy with float arrays of the default dtype, checking that every field

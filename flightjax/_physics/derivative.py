@@ -25,8 +25,9 @@ import jax
 import jax.numpy as jnp
 
 from .aircraft import Aircraft
-from .atmosphere import G0, density
-from .controls import Controls
+from .atmosphere import G0, isa
+from .control_map import ControlMap, outputs, surface_actuators
+from .controls import Controls, surface_inputs
 from .layout import keep, to_kernel
 from .linalg import matvec, transpose
 from .mass import MassProperties
@@ -42,7 +43,8 @@ from .surface import (
     surface_frames,
 )
 
-__all__ = ["Prepared", "Loads", "prepare", "frames", "loads", "derivative", "renormalize",
+__all__ = ["Prepared", "Loads", "StepInputs", "prepare", "frames", "loads", "derivative",
+           "renormalize",
            "state_derivative", "aircraft_loads", "to_lanes", "from_lanes"]
 
 
@@ -64,6 +66,7 @@ class Prepared(NamedTuple):
     surfaces: SurfaceCoefficients | None
     propulsion: PropulsionCoefficients | None
     one: jax.Array | None
+    control_map: ControlMap | None = None
 
 
 class Loads(eqx.Module):
@@ -120,23 +123,60 @@ def prepare(aircraft: Aircraft, n_lanes: int = 0, batched: bool = False, one=Non
     propulsion = (None if aircraft.propellers is None
                   else prepare_propulsion(aircraft.propellers, aircraft.engines, cg, n_lanes,
                                           batched))
+    cm = aircraft.control_map
+    if cm is not None and batched:  # the routing is static; its numbers may be per aircraft
+        cm = jax.tree.map(lambda x: jnp.moveaxis(x, 0, -1) if n_lanes else x[0], cm)
     return Prepared(k(mp.mass), cg, k(mp.inertia_b, 2), k(mp.inertia_inv_b, 2), surfaces,
-                    propulsion, one)
+                    propulsion, one, cm)
 
 
-def frames(prep: Prepared, surface_inputs=None) -> SurfaceFrames | None:
-    """The deflected surface frames of one step (or None without surfaces).
-    (docs/model.md, equation 3.2)
+class StepInputs(NamedTuple):
+    """What the controls do in one step (:func:`frames`), held over the step.
 
-    `surface_inputs`: ``(4, *L)`` or ``(4,)`` (elevator, aileron, rudder, flaps), held over
-    the step (:func:`flightjax._physics.surface.surface_frames`).
+    - `frames`: the deflected :class:`SurfaceFrames` (or None without surfaces).
+    - `actuators`: the surfaces' moving parts (:class:`SurfaceActuators`), or None
+      without a control map.
+    - `propulsion`: ``(throttle, prop_speed_target, prop_feather)`` of the propellers,
+      each broadcastable to ``(n_p, *L)``.
     """
-    if prep.surfaces is None:
-        return None
-    return surface_frames(prep.surfaces, surface_inputs)
+
+    frames: SurfaceFrames | None
+    actuators: SurfaceActuators | None
+    propulsion: tuple
 
 
-def loads(prep: Prepared, y: State, controls, wind_w, fr: SurfaceFrames | None) -> Loads:
+def frames(prep: Prepared, channels: dict) -> StepInputs:
+    """What this step's controls do (docs/model.md, equations 3.2 and 3.13).
+
+    `channels`: a dict of the control channels
+    (:data:`flightjax._physics.control_map.CHANNELS`, e.g. ``Controls.channels()``), each
+    lane-shaped (``L`` or broadcastable; the throttle may be per engine, ``(n, *L)``):
+    the deflections of ``Surface.control_gain`` (the trims added), the control map's
+    parts, and the propellers' controls.
+    """
+    fr = act = None
+    lanes = jnp.broadcast_shapes(*(jnp.shape(channels[c]) for c in
+                                   ("elevator", "aileron", "rudder", "flaps")))
+    if prep.surfaces is not None:
+        fr = surface_frames(prep.surfaces, surface_inputs(channels))
+    cm = prep.control_map
+    left = right = None
+    if cm is not None:
+        left, right = outputs(cm, channels, lanes)
+        if prep.surfaces is not None:
+            act = surface_actuators(cm, left, right, prep.surfaces.half_c0.shape[0], lanes)
+    prop = (channels["throttle"], channels["prop_speed_target"], channels["prop_feather"])
+    if cm is not None and prep.propulsion is not None:
+        routed = cm.thruster_parts.get(("propellers", "throttle"))
+        if routed is not None:  # each propeller's throttle from its output, clipped
+            n_p = len(routed)
+            th = jnp.stack([left[o] if o >= 0 else jnp.zeros(lanes, cm.src0.dtype)
+                            for o in routed]) if n_p else None
+            prop = (jnp.clip(th, -1.0, 1.0), prop[1], prop[2])
+    return StepInputs(fr, act, prop)
+
+
+def loads(prep: Prepared, y: State, step: StepInputs, wind_w) -> Loads:
     """Aerodynamic and propulsive loads (docs/model.md, equations 1.3, 3.6, 4.10).
 
     **Arguments:**
@@ -144,29 +184,33 @@ def loads(prep: Prepared, y: State, controls, wind_w, fr: SurfaceFrames | None) 
     - `prep`: :func:`prepare` of the aircraft.
     - `y`: a :class:`State` in the kernel layout: `p_w`, `v_w`, `omega_b` ``(3, *L)``,
       `q_wb` ``(4, *L)``, `prop_omega`, `prop_pitch` ``(n_p, *L)``.
-    - `controls`: ``(throttle, prop_speed_target, prop_feather)``, each broadcastable to
-      ``L`` (or ``(n_p, *L)``).
+    - `step`: :func:`frames` of this step's controls.
     - `wind_w`: ``(3, *L)`` (or broadcastable) m/s, world axes.
-    - `fr`: :func:`frames` of this step's control inputs.
 
-    **Returns:** :class:`Loads` in the kernel layout. The air data ``(v_air, rho)`` are
-    materialised once (:func:`flightjax._physics.layout.keep`).
+    **Returns:** :class:`Loads` in the kernel layout. The air data ``(v_air, rho)`` (and
+    the speed of sound where a surface has YASim's terms) are materialised once
+    (:func:`flightjax._physics.layout.keep`).
     """
     one = prep.one
     R = quat_to_matrix(y.q_wb)
     dv = tuple(wind_w[i] - y.v_w[i] for i in range(3))
     v_air = matvec(transpose(R), dv)  # air velocity relative to the CG, body axes
-    air = keep(jnp.stack([*v_air, density(-y.p_w[2])]), one)
+    extended = prep.surfaces is not None and prep.surfaces.yasim is not None
+    atm = isa(-y.p_w[2])
+    air = keep(jnp.stack([*v_air, atm.density] + ([atm.speed_of_sound] if extended else [])),
+               one)
     v_air, rho = (air[0], air[1], air[2]), air[3]
+    sound = air[4] if extended else None
     omega = (y.omega_b[0], y.omega_b[1], y.omega_b[2])
     zero = jnp.zeros_like(rho)
     F, tau, h = (zero,) * 3, (zero,) * 3, (zero,) * 3
     if prep.surfaces is not None:
-        F, tau = surface_air_loads(prep.surfaces, fr, v_air, omega, rho, one)
+        F, tau = surface_air_loads(prep.surfaces, step.frames, v_air, omega, rho, one,
+                                   step.actuators, sound)
     omega_dot = jnp.zeros(y.prop_omega.shape, rho.dtype)
     pitch_dot = omega_dot
     if prep.propulsion is not None:
-        throttle, target, feather = controls
+        throttle, target, feather = step.propulsion
         pl = propulsion_kernel(prep.propulsion, y.prop_omega, y.prop_pitch, v_air, omega,
                                rho, throttle, target, feather, one)
         F = tuple(F[i] + pl.force_b[i] for i in range(3))
@@ -176,8 +220,8 @@ def loads(prep: Prepared, y: State, controls, wind_w, fr: SurfaceFrames | None) 
     return Loads(F, tau, h, omega_dot, pitch_dot, rho)
 
 
-def derivative(prep: Prepared, y: State, controls, wind_w, fr: SurfaceFrames | None,
-               extra_force_b=None, extra_torque_b=None) -> State:
+def derivative(prep: Prepared, y: State, step: StepInputs, wind_w, extra_force_b=None,
+               extra_torque_b=None) -> State:
     """``d(state)/dt`` in the kernel layout (docs/model.md, equations 2.3, 2.4, 1.2).
 
     **Arguments:** as :func:`loads`, plus optional extra body-axis force and torque
@@ -193,7 +237,7 @@ def derivative(prep: Prepared, y: State, controls, wind_w, fr: SurfaceFrames | N
     # the stage input, materialised: under reverse mode it is a saved residual read back
     # with a dynamic slice, which must not be fused into (and scalarise) the kernel's loops
     y = jax.tree.map(lambda x: keep(x, one), y)
-    ld = loads(prep, y, controls, wind_w, fr)
+    ld = loads(prep, y, step, wind_w)
     F, tau = ld.force_b, ld.torque_b
     if extra_force_b is not None:
         F = tuple(F[i] + extra_force_b[i] for i in range(3))
@@ -240,10 +284,6 @@ def from_lanes(traj: State, n_lanes: int) -> State:
 # --------------------------------------------------------------------------- one aircraft
 
 
-def _inputs(controls: Controls):
-    return (controls.throttle, controls.prop_speed_target, controls.prop_feather)
-
-
 def aircraft_loads(aircraft: Aircraft, mp: MassProperties, state: State, controls: Controls,
                    wind_w) -> Loads:
     """Aerodynamic and propulsive loads on one aircraft (the kernel's :func:`loads`).
@@ -261,8 +301,7 @@ def aircraft_loads(aircraft: Aircraft, mp: MassProperties, state: State, control
     **Returns:** :class:`Loads` (vectors ``(3,)``).
     """
     prep = prepare(aircraft, mass_properties=mp)
-    ld = loads(prep, state, _inputs(controls), jnp.asarray(wind_w),
-               frames(prep, controls.surface_inputs()))
+    ld = loads(prep, state, frames(prep, controls.channels()), jnp.asarray(wind_w))
     return Loads(jnp.stack(ld.force_b), jnp.stack(ld.torque_b), jnp.stack(ld.h_b),
                  ld.prop_omega_dot, ld.prop_pitch_dot, ld.density)
 
@@ -282,5 +321,5 @@ def state_derivative(aircraft: Aircraft, mp: MassProperties, state: State,
     Euler's equation including the rotors' momentum (docs/model.md, section 2).
     """
     prep = prepare(aircraft, mass_properties=mp)
-    return derivative(prep, state, _inputs(controls), jnp.asarray(wind_w),
-                      frames(prep, controls.surface_inputs()), force_b, torque_b)
+    return derivative(prep, state, frames(prep, controls.channels()), jnp.asarray(wind_w),
+                      force_b, torque_b)

@@ -28,7 +28,7 @@ class MassProperties(NamedTuple):
     inertia_inv_b: jnp.ndarray
 
 
-def _mass_properties(masses, positions_b) -> MassProperties:
+def _mass_properties(masses, positions_b, inertia_offset_b=None) -> MassProperties:
     M = jnp.sum(masses)
     cg_b = masses @ positions_b / M
     r = positions_b - cg_b
@@ -36,6 +36,8 @@ def _mass_properties(masses, positions_b) -> MassProperties:
     eye = jnp.eye(3, dtype=r.dtype)
     per_mass = r2[:, None, None] * eye - r[:, :, None] * r[:, None, :]
     inertia = jnp.einsum("i,ijk->jk", masses, per_mass)
+    if inertia_offset_b is not None:  # (2.2a): a tensor beyond the point masses'
+        inertia = inertia + inertia_offset_b
     inertia = 0.5 * (inertia + inertia.T)
     return MassProperties(M, cg_b, inertia, jnp.linalg.inv(inertia))
 

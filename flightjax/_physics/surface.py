@@ -25,6 +25,7 @@ towards the leading edge, y along the span, z the symmetry axis, "up").
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from typing import NamedTuple
 
@@ -39,7 +40,7 @@ from .layout import keep, to_kernel, total
 from .linalg import cross
 from .rotations import axis_angle_matrix
 
-__all__ = ["Surface", "SurfaceCoefficients", "SurfaceFrames", "prepare_surfaces",
+__all__ = ["Surface", "YASIM_TERMS", "SurfaceCoefficients", "SurfaceFrames", "prepare_surfaces",
            "surface_frames", "stall_factor_s", "surface_force_s", "surface_air_loads",
            "stall_factor", "deflected_axes", "surface_force", "surface_loads",
            "CONTROL_CHANNELS"]
@@ -53,6 +54,24 @@ _AIRFOIL_STALL_ALPHA = (np.deg2rad(12.0), np.deg2rad(12.0), 0.2267, 0.2267)
 _AIRFOIL_STALL_WIDTH = (np.deg2rad(2.0), np.deg2rad(2.0), 0.01, 0.01)
 _AIRFOIL_STALL_PEAK = (1.5, 1.0)
 _AIRFOIL_CZ = 10.0
+
+#: YASim's surface terms and their neutral values (docs/model.md, section 3.8): at these
+#: values the force law is the design note's (3.5).
+YASIM_TERMS = {"cx": 1.0, "cy": 1.0, "shear": 0.0, "shear_tilt": 1.0, "induced": 0.0,
+               "flap_lift": 0.0, "flap_drag": 1.0, "flap_effectiveness": 1.0,
+               "slat_alpha": 0.0, "slat_drag": 1.0, "slat_always": 0.0,
+               "spoiler_lift": 1.0, "spoiler_drag": 1.0, "moment_arm": 0.0,
+               "transonic": 0.0, "mcrit": 0.6}
+
+
+def _with_extended(surface, extended: bool):
+    """`surface` with its static `extended` flag set (its leaves unchanged)."""
+    leaves, treedef = jax.tree.flatten(surface)
+    template = object.__new__(type(surface))
+    for f in dataclasses.fields(surface):
+        object.__setattr__(template, f.name, getattr(surface, f.name))
+    object.__setattr__(template, "extended", bool(extended))
+    return jax.tree.unflatten(jax.tree.structure(template), leaves)
 
 
 def _arr(name, x, shape):
@@ -86,6 +105,29 @@ class Surface(eqx.Module):
     - `control_gain`: (4,) rad per unit input of (elevator, aileron, rudder, flaps). The
       deflection ``delta = control_gain @ inputs`` rotates the surface about its span axis,
       positive towards more lift (leading edge towards +z_s, like a flap going down).
+
+    YASim's terms (docs/model.md, section 3.8), each neutral at its default, which keeps
+    the design note's law (3.5):
+
+    - `cx`, `cy`: () [1] scales of the chordwise and spanwise force.
+    - `shear`: () rad [0] YASim's incidence (plus twist) as a shear of the flow,
+      ``u_z -> u_z - shear u_x``, undone on the force after; `shear_tilt`: () [1] how:
+      1 tilts the chordwise force (YASim >= 32), 0 the normal force (YASim's ORIGINAL).
+    - `induced`: () [0] YASim's "induced drag" factor ``k`` (3.9).
+    - `flap_lift`: () [0] flap lift increment per unit flap (YASim's flap lift - 1);
+      `flap_drag`: () [1] flap drag factor; `flap_effectiveness`: () [1].
+    - `slat_alpha`: () rad [0] stall-angle shift of a full slat; `slat_drag`: () [1];
+      `slat_always`: () [0] 1: the full shift whatever the slat (YASim's ORIGINAL).
+    - `spoiler_lift`: () [1] stall-factor scale of a full spoiler; `spoiler_drag`: () [1].
+    - `moment_arm`: () m [0] lever of YASim's surface pitching moment (0.1667 chord).
+    - `transonic`: () [0] 1: Prandtl-Glauert lift factor and wave drag; `mcrit`: () [0.6]
+      critical Mach number.
+    - `extended`: static bool: whether any of these is away from its neutral value (the
+      kernel then evaluates them; otherwise it evaluates only the note's terms, which is
+      the same law at the neutral values).
+
+    Which control drives a surface's flap, slat, spoiler or incidence is the aircraft's
+    :class:`~flightjax._physics.control_map.ControlMap` (docs/model.md, section 3.9).
     """
 
     position_b: jax.Array
@@ -97,6 +139,23 @@ class Surface(eqx.Module):
     stall_width: jax.Array
     stall_peak: jax.Array
     control_gain: jax.Array
+    cx: jax.Array
+    cy: jax.Array
+    shear: jax.Array
+    shear_tilt: jax.Array
+    induced: jax.Array
+    flap_lift: jax.Array
+    flap_drag: jax.Array
+    flap_effectiveness: jax.Array
+    slat_alpha: jax.Array
+    slat_drag: jax.Array
+    slat_always: jax.Array
+    spoiler_lift: jax.Array
+    spoiler_drag: jax.Array
+    moment_arm: jax.Array
+    transonic: jax.Array
+    mcrit: jax.Array
+    extended: bool = eqx.field(static=True, default=False)
 
     def __init__(
         self,
@@ -112,6 +171,8 @@ class Surface(eqx.Module):
         control_gain=(0.0, 0.0, 0.0, 0.0),
         airfoil: bool = False,
         name: str = "surface",
+        extended: bool | None = None,
+        **yasim_terms,
     ):
         """Validate and convert concrete inputs; see the class docstring for the fields.
 
@@ -122,10 +183,15 @@ class Surface(eqx.Module):
           ``(1.5, 1)``, as YASim's wings) or a non-airfoil (False: ``cz = 1``, no stall,
           peaks ``(1, 1)``). Explicit arguments always win.
         - `name`: used only in error messages (``wing_left.c0: must be >= 0, got -1.0``).
+        - `extended`: None: True if any of YASim's terms is given away from its neutral
+          value (they must be concrete then); else as given (traced constructors).
+        - `**yasim_terms`: YASim's terms (``cx``, ``shear``, ``flap_lift``, ...: see the
+          class docstring); an unknown name is an error.
 
         Raises `InputError` for negative `c0`, `cz` or stall angles, a zero stall width
-        where the stall angle is nonzero, peaks <= 0, non-finite values, or an `axes_b`
-        that is not a proper rotation. Checks are skipped for traced values.
+        where the stall angle is nonzero, a peak <= 0 where a stall angle uses it,
+        non-finite values, or an `axes_b` that is not a proper rotation. Checks are
+        skipped for traced values.
         """
         if cz is None:
             cz = _AIRFOIL_CZ if airfoil else 1.0
@@ -144,12 +210,42 @@ class Surface(eqx.Module):
         self.stall_width = _arr(f"{name}.stall_width", stall_width, (4,))
         self.stall_peak = _arr(f"{name}.stall_peak", stall_peak, (2,))
         self.control_gain = _arr(f"{name}.control_gain", control_gain, (4,))
+        unknown = sorted(set(yasim_terms) - set(YASIM_TERMS))
+        if unknown:
+            raise val.InputError(f"{name}: unknown surface coefficient(s) {unknown}; the "
+                                 f"known ones are {sorted(YASIM_TERMS)}")
+        neutral = True
+        for field, default in YASIM_TERMS.items():
+            value = _arr(f"{name}.{field}", yasim_terms.get(field, default), ())
+            setattr(self, field, value)
+            if field in yasim_terms:
+                if not val.is_concrete(value):
+                    neutral = False if extended is None else neutral
+                elif np.any(np.asarray(value) != default):
+                    neutral = False
+        self.extended = (not neutral) if extended is None else bool(extended)
         val.require_orthonormal(f"{name}.axes_b", self.axes_b)
         val.require_nonnegative(f"{name}.c0", self.c0)
         val.require_nonnegative(f"{name}.cz", self.cz)
         val.require_nonnegative(f"{name}.stall_alpha", self.stall_alpha)
         val.require_nonnegative(f"{name}.stall_width", self.stall_width)
-        val.require_positive(f"{name}.stall_peak", self.stall_peak)
+        val.require_nonnegative(f"{name}.stall_peak", self.stall_peak)
+        if val.is_concrete(self.stall_alpha) and val.is_concrete(self.stall_peak):
+            a, p = np.asarray(self.stall_alpha), np.asarray(self.stall_peak)
+            used = np.stack([(a[..., 0] != 0) | (a[..., 1] != 0),
+                             (a[..., 2] != 0) | (a[..., 3] != 0)], axis=-1)
+            bad = used & ~(p > 0)
+            if bad.any():
+                i = int(np.argmax(bad.reshape(-1)) % 2)
+                raise val.InputError(
+                    f"{name}.stall_peak[{i}]: must be > 0 where a stall angle uses it "
+                    f"(the {'forward' if i == 0 else 'reverse'} flow cases), got "
+                    f"{float(p.reshape(-1, 2)[np.argmax(bad.reshape(-1, 2).any(-1))][i])!r}")
+        for field in ("cx", "cy", "flap_drag", "flap_effectiveness", "slat_drag",
+                      "spoiler_lift", "spoiler_drag", "moment_arm", "mcrit"):
+            val.require_nonnegative(f"{name}.{field}", getattr(self, field))
+        for field in ("shear_tilt", "slat_always", "transonic"):
+            val.require_range(f"{name}.{field}", getattr(self, field), 0.0, 1.0)
         if val.is_concrete(self.stall_alpha) and val.is_concrete(self.stall_width):
             a, w = np.asarray(self.stall_alpha), np.asarray(self.stall_width)
             bad = (a != 0) & ~(w > 0)
@@ -242,6 +338,9 @@ class Surface(eqx.Module):
         shapes = {s.batch_shape for s in surfaces}
         if len(shapes) != 1:
             raise val.InputError(f"Surface.stack: surfaces have different batch shapes {shapes}")
+        extended = any(s.extended for s in surfaces)
+        surfaces = [s if s.extended == extended else _with_extended(s, extended)
+                    for s in surfaces]
         return jax.tree.map(lambda *xs: jnp.stack(xs), *surfaces)
 
     @property
@@ -284,6 +383,9 @@ class SurfaceCoefficients(NamedTuple):
     - `inv_w`: ``(4, *E, *L')`` 1/rad, per flow case: 1 / stall width (0: no stall).
     - `t0`: ``(4, *E, *L')``, stall angle / stall width (0: no stall).
     - `boost`: ``(4, *E, *L')``, the pre-stall factor ``c_s / (2 a_p)`` (1: no stall).
+    - `yasim`: None (every surface at the note's law), or a dict of YASim's terms
+      (:data:`YASIM_TERMS`), each ``(*E, *L')``, plus ``"alpha0"``, ``"width0"``, the
+      unshifted forward stall angle and width (the flap fade's), and ``"inv_w0"``.
     """
 
     r_b: jax.Array
@@ -295,6 +397,7 @@ class SurfaceCoefficients(NamedTuple):
     inv_w: jax.Array
     t0: jax.Array
     boost: jax.Array
+    yasim: dict | None = None
 
 
 class SurfaceFrames(NamedTuple):
@@ -339,11 +442,16 @@ def prepare_surfaces(surfaces: Surface, cg_b, n_lanes: int = 0, batched: bool = 
     w_safe = jnp.where(sw > 0, sw, 1.0)
     stall = sa > 0  # a case without a stall angle has f_s = 1: boost 1, t = 0
     inv_w = jnp.where(stall, 1.0 / w_safe, 0.0)
+    yasim = None
+    if surfaces.extended:
+        yasim = {f: k(getattr(surfaces, f)) for f in YASIM_TERMS}
+        yasim["alpha0"], yasim["width0"] = sa[0], sw[0]
+        yasim["inv_w0"] = inv_w[0]
     return SurfaceCoefficients(
         r_b=k(surfaces.position_b, 1) - cg, axes=k(surfaces.axes_b, 2, reverse=True),
         gain=k(surfaces.control_gain, 1), half_c0=0.5 * k(surfaces.c0), cz=k(surfaces.cz),
         cz0=k(surfaces.cz0), inv_w=inv_w, t0=sa * inv_w,
-        boost=jnp.where(stall, c_s / (2 * a_p_safe), 1.0))
+        boost=jnp.where(stall, c_s / (2 * a_p_safe), 1.0), yasim=yasim)
 
 
 def surface_frames(s: SurfaceCoefficients, inputs=None) -> SurfaceFrames:
@@ -376,7 +484,7 @@ def _flow_case(ux, uz, a):
     return jnp.where(forward, jnp.where(positive, a[0], a[1]), jnp.where(positive, a[2], a[3]))
 
 
-def stall_factor_s(s: SurfaceCoefficients, ux, uz):
+def stall_factor_s(s: SurfaceCoefficients, ux, uz, slat_shift=None):
     """The stall factor ``f_s`` (docs/model.md, equation 3.4) of air velocity components
     ``u_x``, ``u_z`` in the surface frame (any positive multiple of the flow direction:
     only ``alpha = |u_z / u_x|`` and the signs count), elementwise.
@@ -385,9 +493,13 @@ def stall_factor_s(s: SurfaceCoefficients, ux, uz):
     exactly at its ends (``t <= 0``: ``phi = 0``, ``f = boost``; ``t >= 1``: ``f = 1``) and
     has zero slope there; no stall: boost 1 and ``t = 0``; edgewise flow
     (``|u_x| <= tiny**(1/4)``, 1e-77 in float64): ``t = 1``, ``f = 1``. Branch-free with
-    finite gradients everywhere.
+    finite gradients everywhere. `slat_shift` (rad, or None): YASim's slat moves the
+    stall angle of case 0 (forward, positive) by it (docs/model.md, equation 3.10).
     """
     inv_w, t0, boost = (_flow_case(ux, uz, a) for a in (s.inv_w, s.t0, s.boost))
+    if slat_shift is not None:  # t0 = a_s / w_s of case 0 moves by shift / w_s
+        case0 = (ux < 0) & (uz >= 0)
+        t0 = t0 + jnp.where(case0, slat_shift * inv_w, 0.0)
     dtype = jnp.result_type(ux, inv_w)
     abs_ux = jnp.abs(ux)
     edgewise = abs_ux <= jnp.finfo(dtype).tiny ** 0.25
@@ -397,23 +509,99 @@ def stall_factor_s(s: SurfaceCoefficients, ux, uz):
     return boost * (1 - phi) + phi
 
 
-def surface_force_s(s: SurfaceCoefficients, u, rho):
-    """The force law (docs/model.md, equation 3.5) in the surface frame: ``(3, *E, *L)``
-    N from the air velocity ``u`` (3 components, surface frame, m/s) and density `rho`
-    (kg/m^3, broadcastable).
+class SurfaceActuators(NamedTuple):
+    """The positions of YASim's moving parts on each surface, one step
+    (:func:`flightjax._physics.control_map.actuators`), each ``(n, *L)``: `flap` in
+    [-1, 1], `slat` and `spoiler` in [0, 1], `incidence` rad (added to the shear)."""
 
-    ``F_s = (rho/2) c0 (|u| u_x, |u| u_y, cz f_s |u| u_z + cz0 |u|^2)``: the note's
-    ``Q c0 ([u_x, u_y, cz f_s u_z] / |u| + [0, 0, cz0])`` written so that value and
-    gradients are finite (and zero) at zero wind (``|u|`` below ``tiny**(1/4)`` counts
-    as zero).
+    flap: jax.Array
+    slat: jax.Array
+    spoiler: jax.Array
+    incidence: jax.Array
+
+
+def _smoothstep(t):
+    return t * t * (3 - 2 * t)
+
+
+def surface_force_s(s: SurfaceCoefficients, u, rho, act: SurfaceActuators | None = None,
+                    speed_of_sound=None):
+    """The force law in the surface frame: ``(F_s, M_s)``, ``F_s`` ``(3, *E, *L)`` N and
+    ``M_s`` ``(*E, *L)`` N m (the surface's own pitching moment about its span axis, or
+    None), from the air velocity ``u`` (3 components, surface frame, m/s) and density
+    `rho` (kg/m^3, broadcastable).
+
+    The note's law (docs/model.md, equation 3.5),
+    ``F_s = (rho/2) c0 (|u| u_x, |u| u_y, cz f_s |u| u_z + cz0 |u|^2)``, written so that
+    value and gradients are finite (and zero) at zero wind (``|u|`` below ``tiny**(1/4)``
+    counts as zero). For surfaces with YASim's terms (``s.yasim``), the extended law
+    (docs/model.md, equations 3.7-3.12): the shear, the slat's stall shift, the spoiler,
+    the flap's lift (faded past the stall) and drag, the chordwise and spanwise scales,
+    the "induced drag" term, the undoing of the shear, the transonic corrections (Mach
+    number from `speed_of_sound`, m/s) and the pitching moment; `act` gives the moving
+    parts' positions (None: all 0).
     """
     ux, uy, uz = u[0], u[1], u[2]
     n2 = ux * ux + uy * uy + uz * uz
     moving = n2 > jnp.finfo(n2.dtype).tiny ** 0.5
     n = jnp.where(moving, jnp.sqrt(jnp.where(moving, n2, 1.0)), 0.0)
-    f = stall_factor_s(s, ux, uz)
-    qn = s.half_c0 * rho * n
-    return jnp.stack([qn * ux, qn * uy, qn * (s.cz * f * uz + s.cz0 * n)])
+    y = s.yasim
+    if y is None:  # the note's law (3.5): every term of (3.7)-(3.12) at its neutral value
+        f = stall_factor_s(s, ux, uz)
+        qn = s.half_c0 * rho * n
+        return jnp.stack([qn * ux, qn * uy, qn * (s.cz * f * uz + s.cz0 * n)]), None
+    # the unit flow direction (zero at zero wind); every term below is O(1) in it
+    inv_n = jnp.where(moving, 1.0 / jnp.where(moving, n, 1.0), 0.0)
+    ex, ey, ez = ux * inv_n, uy * inv_n, uz * inv_n
+    zero = jnp.zeros_like(ex)
+    flap, slat, spoiler, incidence = (
+        (zero, zero, zero, zero) if act is None else act)
+    shear = y["shear"] + incidence
+    ez_s = ez - shear * ex                                            # (3.7)
+    slat_shift = y["slat_alpha"] * (y["slat_always"] + (1 - y["slat_always"]) * slat)
+    f = stall_factor_s(s, ex, ez_s, slat_shift)                       # (3.4), (3.10)
+    f = f * (1 + spoiler * (y["spoiler_lift"] - 1))
+    excess = (f - 1) * s.cz * ez_s            # the pre-stall lift beyond the plain normal force
+    # flap lift (3.8), faded out with |u_z| through the unshifted forward stall
+    has_stall = y["alpha0"] > 0
+    fade_t = jnp.clip((jnp.abs(ez_s) - y["alpha0"]) * y["inv_w0"], 0.0, 1.0)
+    fade = jnp.where(has_stall, 1.0 - _smoothstep(fade_t), 0.0)
+    flap_lift = s.cz * flap * y["flap_lift"] * y["flap_effectiveness"] * fade
+    Z = s.cz * ez_s + s.cz0 + excess + flap_lift
+    X = ex
+    tr = y["transonic"] > 0
+    if speed_of_sound is not None:  # (3.12): Prandtl-Glauert factor, wave drag
+        mach = n / speed_of_sound
+        m_lo = jnp.where(mach < 0.8, mach, 0.0)
+        m_hi = jnp.where(mach >= 1.2, mach, 2.0)
+        pg = jnp.where(mach < 0.8, 1.0 / jnp.sqrt(1.0 - m_lo * m_lo),
+                       jnp.where(mach < 1.2, -1.7671 + mach * (0.4495 + mach * (
+                           10.3423 - 6.9237 * mach)), 2.0 / ((m_hi * m_hi - 1.0) * jnp.pi)))
+        Z = jnp.where(tr, Z * pg, Z)
+        over = jnp.maximum(jnp.minimum(mach, 1.0) - y["mcrit"], 0.0)
+        wave = jnp.where(tr & (mach > y["mcrit"]), 9.5 * over ** 2.8 + 0.00193, 0.0)
+        X = X + wave
+    # control drag (3.9): flaps, spoilers, slats
+    D = y["cx"] * X
+    cz_safe = jnp.where(s.cz > 0, s.cz, 1.0)
+    cz0_y = jnp.where(s.cz > 0, s.cz0 / cz_safe, 0.0)      # YASim's camber lift per unit cz
+    fl = y["flap_lift"]
+    fl_safe = jnp.where(fl != 0, fl, 1.0)
+    up = jnp.where(fl != 0, jnp.maximum(-flap - cz0_y / fl_safe, 0.0), 0.0)
+    q_f = jnp.where(flap >= 0, flap, up)
+    d_flap = jnp.abs(Z * (fl - cz0_y) * y["alpha0"] * q_f)
+    D = (D + jnp.where(D >= 0, d_flap, -d_flap)) * (1 + q_f * (y["flap_drag"] - 1)) \
+        * (1 + spoiler * (y["spoiler_drag"] - 1)) * (1 + slat * (y["slat_drag"] - 1))
+    Y = y["cy"] * ey
+    # YASim's "induced drag" term, along the sheared flow direction (3.9)
+    k = y["induced"] * Z * ez_s
+    X, Y, Z2 = D - k * ex, Y - k * ey, Z - k * ez_s
+    # undo the shear (3.11): tilt the chordwise (>= v32) or the normal force (ORIGINAL)
+    tilt = y["shear_tilt"]
+    X, Z2 = X - tilt * shear * Z2, Z2 + (1 - tilt) * shear * X
+    q = s.half_c0 * rho * n2
+    moment = q * y["moment_arm"] * (flap_lift - (s.cz0 + excess))      # (3.12)
+    return jnp.stack([q * X, q * Y, q * Z2]), moment
 
 
 def _surface_matrix(fr: SurfaceFrames):
@@ -426,13 +614,14 @@ def _surface_matrix(fr: SurfaceFrames):
 
 
 def surface_air_loads(s: SurfaceCoefficients, fr: SurfaceFrames, v_air, omega, rho,
-                      one=None):
+                      one=None, act: SurfaceActuators | None = None, speed_of_sound=None):
     """Force and moment about the CG of a stack of surfaces (docs/model.md, equations
     3.1 and 3.6), as two 3-tuples of ``L``-shaped arrays.
 
     **Arguments:** `s`, `fr` with one element axis ``(n,)``; `v_air` (3 components
     ``L``) m/s, the air velocity relative to the CG in body axes; `omega` (3 components
-    ``L``) rad/s; `rho` ``L`` kg/m^3; `one`: :func:`flightjax._physics.layout.keep`.
+    ``L``) rad/s; `rho` ``L`` kg/m^3; `one`: :func:`flightjax._physics.layout.keep`;
+    `act`, `speed_of_sound`: as :func:`surface_force_s` (YASim's terms).
 
     Each surface maps the body "twist" ``w = (v_air, -omega)`` to its air velocity
     ``u = K w`` and its force ``F`` back to the body loads ``K^T F`` with one 3 x 6 matrix
@@ -452,14 +641,18 @@ def surface_air_loads(s: SurfaceCoefficients, fr: SurfaceFrames, v_air, omega, r
             e[j][0] * v_air[0] + e[j][1] * v_air[1] + e[j][2] * v_air[2]
             - (m[j][0] * omega[0] + m[j][1] * omega[1] + m[j][2] * omega[2])
             for j in range(3)]), one)
-    F = surface_force_s(s, u, rho)
+    F, moment = surface_force_s(s, u, rho, act, speed_of_sound)
     if K is not None:
         G = jnp.einsum("jks,js...->k...", K, F)
     else:
         F = keep(F, one)
         G = [total(sum(M[j][i] * F[j] for j in range(3))) for M in (e, m) for i in range(3)]
     G = [keep(jnp.reshape(g, lanes), one) for g in G]
-    return (G[0], G[1], G[2]), (G[3], G[4], G[5])
+    tau = (G[3], G[4], G[5])
+    if moment is not None:  # the surfaces' own pitching moments, about their span axes
+        e_y = fr.e[1]
+        tau = tuple(tau[i] + jnp.reshape(total(e_y[i] * moment), lanes) for i in range(3))
+    return (G[0], G[1], G[2]), tau
 
 
 # --------------------------------------------------------------------------- one surface
@@ -518,7 +711,7 @@ def surface_force(surface: Surface, air_velocity_b, density, control_inputs=None
     e = surface_frames(s, control_inputs).e
     v = jnp.asarray(air_velocity_b)
     u = [e[j][0] * v[0] + e[j][1] * v[1] + e[j][2] * v[2] for j in range(3)]
-    F = surface_force_s(s, u, density)
+    F, _ = surface_force_s(s, u, density)
     return jnp.stack([sum(e[j][i] * F[j] for j in range(3)) for i in range(3)])
 
 

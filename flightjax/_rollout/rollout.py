@@ -17,6 +17,7 @@ import jax
 import jax.numpy as jnp
 
 from .._physics import derivative as dk
+from .._physics.control_map import CHANNELS
 from .._physics.layout import keep
 from .._physics.state import State
 from .health import Envelope, SimStatus, masked
@@ -24,9 +25,9 @@ from .integrator import rk4_step, rk4_step_looped
 
 __all__ = ["rollout", "CONTROL_FIELDS"]
 
-#: The order of the control arrays of :func:`rollout`.
-CONTROL_FIELDS = ("throttle", "elevator", "aileron", "rudder", "flaps", "prop_speed_target",
-                  "prop_feather")
+#: The order of the control arrays of :func:`rollout`: every channel of
+#: :class:`flightjax.Controls`.
+CONTROL_FIELDS = CHANNELS
 
 
 def _finite_lanes(tree, n_lanes: int):
@@ -78,25 +79,25 @@ def rollout(prep: dk.Prepared, y0: State, dt, ctrl, wind, *, n_lanes: int, n_ste
         w = wind[:, k] if wind.shape[1] > 1 else wind[:, 0]   # (b, 3)
         return w[0] if (w.shape[0] == 1 or not n_lanes) else w.T
 
-    surf_series = any(x.shape[1] > 1 for x in ctrl[1:5])
-    fixed_frames = (None if surf_series
-                    else dk.frames(prep, jnp.stack([at(x, 0) for x in ctrl[1:5]])))
+    series = any(x.shape[1] > 1 for x in ctrl)
+
+    def step_inputs(prep, ctrl, k):
+        # this step's controls, materialised: a dynamic slice fused into the kernel's
+        # loops would keep them from being vectorised
+        c = [at(x, k) if x.shape[1] == 1 else keep(at(x, k), prep.one) for x in ctrl]
+        return dk.frames(prep, dict(zip(CONTROL_FIELDS, c, strict=True)))
+
+    # controls constant over the rollout: what they do is computed once
+    fixed = None if series or envelope is not None else step_inputs(prep, ctrl, 0)
 
     def one_step(args, y, k):
         prep, ctrl, wind, dt = args
         one = prep.one
-        # this step's controls and wind, materialised: a dynamic slice fused into the
-        # kernel's loops would keep them from being vectorised
-        c = [at(x, k) if x.shape[1] == 1 else keep(at(x, k), one) for x in ctrl]
-        if surf_series:
-            fr = dk.frames(prep, jnp.stack(c[1:5]))
-        else:
-            fr = fixed_frames if envelope is None else dk.frames(
-                prep, jnp.stack([at(x, 0) for x in ctrl[1:5]]))
+        inputs = fixed if fixed is not None else step_inputs(prep, ctrl, k)
         w = wind_at(wind, k) if wind.shape[1] == 1 else keep(wind_at(wind, k), one)
 
         def f(y):
-            return dk.derivative(prep, y, (c[0], c[5], c[6]), w, fr)
+            return dk.derivative(prep, y, inputs, w)
 
         if not n_lanes:
             # one aircraft (its surfaces are the only lanes): the unrolled stages ran

@@ -100,10 +100,9 @@ def simulate_step(aircraft: Aircraft, state: State, dt, controls: Controls | Non
     controls = Controls() if controls is None else controls
     wind_w = jnp.zeros(3, state.v_w.dtype) if wind_w is None else jnp.asarray(wind_w)
     prep = dk.prepare(aircraft)
-    fr = dk.frames(prep, controls.surface_inputs())
-    inputs = (controls.throttle, controls.prop_speed_target, controls.prop_feather)
-    return dk.renormalize(rk4_step(lambda y: dk.derivative(prep, y, inputs, wind_w, fr),
-                                   state, dt))
+    inputs = dk.frames(prep, controls.channels())
+    return dk.renormalize(rk4_step(lambda y: dk.derivative(prep, y, inputs, wind_w), state,
+                                   dt))
 
 
 def simulate_with_status(aircraft: Aircraft, state0: State, dt, n_steps: int,

@@ -1,0 +1,176 @@
+"""The control map: how the pilot's controls move an aircraft's parts (docs/model.md,
+section 3.9).
+
+flightjax's own configs tie a surface to the controls by a rotation per unit input
+(``Surface.control_gain``, equation 3.2) and every propeller to the throttle. A YASim
+aircraft instead routes each input through its ``<control-input>`` mappings to *outputs*
+(an elevator is a flap on the tail), and each output moves parts of one object. The
+:class:`ControlMap` holds that routing, as YASim evaluates it (docs/model.md, equation
+3.13):
+
+1. each mapping ``m`` reads one control channel (or holds a constant property value),
+   ``x = scale_m * channel``, and maps it affinely,
+   ``v = dst0 + (clip(x, src0, src1) - src0) / (src1 - src0) (dst1 - dst0)``;
+   optionally squares it (``v |v|``) and inverts it (``-v``); ``active_m`` (1 or 0)
+   says whether the property is set at all (YASim: an unset property contributes 0, not
+   ``dst0``);
+2. each output sums its mappings, left ``L = sum v`` and right ``R = sum s v`` (``s = -1``
+   for a split mapping, e.g. ailerons);
+3. each surface takes its flap, slat, spoiler and incidence from one output (its side's
+   value), clipped to the part's range.
+
+Everything is evaluated once per step, in the kernel layout (lanes last).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .. import _validation as val
+
+__all__ = ["ControlMap", "CHANNELS", "channel_values", "outputs", "surface_actuators"]
+
+#: The control channels a mapping can read (the fields of :class:`flightjax.Controls`).
+CHANNELS = ("throttle", "elevator", "aileron", "rudder", "flaps", "prop_speed_target",
+            "prop_feather", "elevator_trim", "aileron_trim", "rudder_trim", "spoilers",
+            "speedbrake", "mixture", "advance", "condition", "reheat", "boost")
+
+
+class ControlMap(eqx.Module):
+    """The routing of controls to parts (docs/model.md, equation 3.13). `M` mappings,
+    `n_outputs` outputs, `n` surfaces.
+
+    - `channel`: static ``M`` tuple of ``(name, index)``: the channel of
+      :data:`CHANNELS` a mapping reads, and its element for a per-engine channel
+      (``-1``: the channel is one value for all); ``("", -1)``: a held property, `value`.
+    - `scale`: ``(M,)`` from the flightjax channel (pilot's signs, SI) to the property's
+      value; `value`: ``(M,)`` the held value of a mapping without a channel.
+    - `active`: ``(M,)`` 1 where the property is set, 0 where it is not (contributes 0).
+    - `src0`, `src1`, `dst0`, `dst1`: ``(M,)`` the affine map of each mapping.
+    - `square`, `invert`, `split`: static ``M`` tuples of bools.
+    - `output`: static ``M`` tuple, the output each mapping feeds.
+    - `n_outputs`: static int.
+    - `surface_parts`: static dict ``part -> n tuple of (output, side)`` for ``"flap"``,
+      ``"slat"``, ``"spoiler"``, ``"incidence"``; output ``-1``: not driven (0); side 0
+      takes the left value, 1 the right.
+    - `incidence_range`: ``(n, 2)`` rad, the limits of each surface's driven incidence.
+    - `thruster_parts`: static dict ``(element kind, control) -> tuple of output per
+      element`` (e.g. ``("propellers", "throttle")``), for the propulsion kernel.
+    """
+
+    channel: tuple = eqx.field(static=True)
+    scale: jax.Array
+    value: jax.Array
+    active: jax.Array
+    src0: jax.Array
+    src1: jax.Array
+    dst0: jax.Array
+    dst1: jax.Array
+    square: tuple = eqx.field(static=True)
+    invert: tuple = eqx.field(static=True)
+    split: tuple = eqx.field(static=True)
+    output: tuple = eqx.field(static=True)
+    n_outputs: int = eqx.field(static=True)
+    surface_parts: dict = eqx.field(static=True)
+    incidence_range: jax.Array
+    thruster_parts: dict = eqx.field(static=True)
+
+    def __check_init__(self):
+        m = len(self.channel)
+        for name in ("square", "invert", "split", "output"):
+            if len(getattr(self, name)) != m:
+                raise val.InputError(f"ControlMap.{name}: {len(getattr(self, name))} entries "
+                                     f"for {m} mappings")
+        for name, idx in self.channel:
+            if name and name not in CHANNELS:
+                raise val.InputError(f"ControlMap.channel: unknown channel {name!r}; the "
+                                     f"channels are {CHANNELS}")
+        bad = [o for o in self.output if not 0 <= o < self.n_outputs]
+        if bad:
+            raise val.InputError(f"ControlMap.output: {bad[0]} is not an output "
+                                 f"(0..{self.n_outputs - 1})")
+        if val.is_concrete(self.src0) and val.is_concrete(self.src1):
+            same = np.asarray(self.src0) == np.asarray(self.src1)
+            if same.any():
+                i = int(np.argmax(same))
+                raise val.InputError(f"ControlMap.src1[{i}]: must differ from src0 "
+                                     f"({float(np.asarray(self.src0)[i])!r})")
+
+    def with_active(self, active) -> ControlMap:
+        """A copy whose mappings are set (1) or unset (0) as `active` ``(M,)`` says (a
+        YASim configuration sets some properties only)."""
+        return eqx.tree_at(lambda c: c.active, self, jnp.asarray(active, self.active.dtype))
+
+
+def channel_values(channels: dict, cm: ControlMap, lanes: tuple = ()):
+    """The property value each mapping reads, ``M`` arrays of lane shape: the scaled
+    channel (its engine's element for a per-engine channel) or the held value."""
+    out = []
+    for m, (name, idx) in enumerate(cm.channel):
+        if not name:
+            out.append(jnp.broadcast_to(cm.value[m], lanes))
+            continue
+        x = jnp.asarray(channels[name])
+        if idx >= 0 and x.ndim > len(lanes):  # a per-engine channel, (n_engines, *L)
+            x = x[idx]
+        out.append(jnp.broadcast_to(cm.scale[m] * x, lanes))
+    return out
+
+
+def outputs(cm: ControlMap, channels: dict, lanes: tuple = ()):
+    """``(left, right)``: ``n_outputs`` lists of lane-shaped arrays (equation 3.13)."""
+    x = channel_values(channels, cm, lanes)
+    zero = jnp.zeros(lanes, cm.src0.dtype)
+    left, right = [zero] * cm.n_outputs, [zero] * cm.n_outputs
+    for m, xm in enumerate(x):
+        lo, hi = cm.src0[m], cm.src1[m]
+        # YASim's clamp: below src0 -> src0, else above src1 -> src1 (a reversed range,
+        # src0 > src1, so gives only dst0 or dst1)
+        xc = jnp.where(xm < lo, lo, jnp.where(xm > hi, hi, xm))
+        frac = (xc - lo) / (hi - lo)
+        v = cm.dst0[m] + frac * (cm.dst1[m] - cm.dst0[m])
+        if cm.square[m]:
+            v = v * jnp.abs(v)
+        if cm.invert[m]:
+            v = -v
+        v = cm.active[m] * v
+        o = cm.output[m]
+        left[o] = left[o] + v
+        right[o] = right[o] + (-v if cm.split[m] else v)
+    return left, right
+
+
+_PART_RANGE = {"flap": (-1.0, 1.0), "slat": (0.0, 1.0), "spoiler": (0.0, 1.0)}
+
+
+class _Parts(NamedTuple):
+    flap: jax.Array
+    slat: jax.Array
+    spoiler: jax.Array
+    incidence: jax.Array
+
+
+def surface_actuators(cm: ControlMap, left, right, n_surfaces: int, lanes: tuple = ()):
+    """The flap, slat, spoiler and incidence of every surface, each ``(n, *L)``, from the
+    outputs (:func:`outputs`), clipped to each part's range (flaps [-1, 1], slats and
+    spoilers [0, 1], incidence to `incidence_range`)."""
+    zero = jnp.zeros(lanes, cm.src0.dtype)
+    parts = {}
+    for part in ("flap", "slat", "spoiler", "incidence"):
+        routes = cm.surface_parts.get(part, ((-1, 0),) * n_surfaces)
+        rows = [zero if o < 0 else (right[o] if side else left[o]) for o, side in routes]
+        value = jnp.stack(rows) if rows else jnp.zeros((0,) + lanes, cm.src0.dtype)
+        if part == "incidence":
+            r = cm.incidence_range  # (n, 2), or (n, 2, *L) for a batch of aircraft
+            if r.ndim == 2:
+                r = r.reshape(r.shape + (1,) * len(lanes))
+            value = jnp.clip(value, r[:, 0], r[:, 1])
+        else:
+            value = jnp.clip(value, *_PART_RANGE[part])
+        parts[part] = value
+    return _Parts(**parts)
