@@ -12,8 +12,9 @@ The public API is re-exported here from private modules (layout: README, "Layout
 - ``_solvers``: the Levenberg-Marquardt iteration shared by trim and fit.
 
 Public namespaces: :mod:`flightjax.jsbsim`, :mod:`flightjax.manoeuvres`,
-:mod:`flightjax.rotations`. Importing flightjax changes nothing in JAX (no configuration,
-no devices, no environment); see :func:`configure_cpu_devices`.
+:mod:`flightjax.rotations`, :mod:`flightjax.yasim` (FlightGear YASim aircraft files).
+Importing flightjax changes nothing in JAX (no configuration, no devices, no environment);
+see :func:`configure_cpu_devices`.
 """
 
 import warnings as _warnings
@@ -21,6 +22,7 @@ import warnings as _warnings
 from . import jsbsim as jsbsim
 from . import manoeuvres as manoeuvres
 from . import rotations as rotations
+from . import yasim as yasim
 from ._analysis.linearize import Linearization as Linearization
 from ._analysis.linearize import Mode as Mode
 from ._analysis.linearize import Modes as Modes
