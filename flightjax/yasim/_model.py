@@ -69,8 +69,6 @@ _CONTROLS = ("flap0", "flap1", "spoiler", "slat")
 MAX_SURFACES = 20000
 
 _F32 = np.float32
-_OBJECT_TAGS = ("wing", "hstab", "vstab", "mstab", "propeller", "jet", "thruster", "gear",
-                "hook", "launchbar", "hitch", "rotor", "rotorgear")
 
 
 # --------------------------------------------------------------------------- structure
@@ -206,7 +204,7 @@ class Structure:
     - `wings` (compile order: wing, hstab, then vstabs and mstabs in file order),
       `sections` (rows of ``numbers.sections``, compile order), `fuselages`, `ballast`,
       `weights`, `tanks`, `gear` (file order), `thrusters` (propellers, jets, thrusters in
-      file order), `engines_given` (tags of the engine elements, file order).
+      file order).
     - `body_order`: the ballast and weights in file order, ``(kind, index)``: the first
       rows of ``yasim -m``.
     - `configurations`: approach, cruise. `controls`: :class:`ControlStructure`.
@@ -443,7 +441,6 @@ class _Walk:
         self.solve_weights: dict[str, list[tuple[int, float, int]]] = {"approach": [],
                                                                       "cruise": []}
         self.current_config: str | None = None
-        self.engines_given: list[str] = []
         # control mapping
         self.objects: list[ControlObject] = []
         self.outputs: list[dict] = []
@@ -451,7 +448,9 @@ class _Walk:
         self.mapping_rows: list[dict] = []
         self.properties: list[str] = []
         self.tail_incidence_property: str | None = None
-        self.current: tuple | None = None  # ("wing", wing index, section row) | (tag, i)
+        # the current object: ("wing", section record, object, section number),
+        # ("thruster", thruster record, object, 0) or (tag, object, 0)
+        self.current: tuple | None = None
         self.counts: dict[str, int] = defaultdict(int)
 
     def fail(self, el: Element, message: str):
@@ -745,7 +744,6 @@ class _Walk:
         t["engine"] = (el.tag, len(self.rows[table]) - 1)
         t.setdefault("engine_given", []).append(
             tuple(k for k in keys if a.get(k) is not None and _is_optional(el.tag, k)))
-        self.engines_given.append(el.tag)
 
     _piston_engine = _turbine_engine = _electric_engine = _engine
 
