@@ -29,7 +29,6 @@ from tests.yasim_helpers import (
     yasim_tool,
 )
 
-pytestmark = needs_corpus
 DEG = fy._schema.DEG2RAD
 TRIG = [n for n in NAMES if not n.startswith("Spitfire")]  # the Spitfire has no -m table
 
@@ -38,10 +37,12 @@ def _path(name):
     return CORPUS / "aircraft" / f"{name}.xml"
 
 
+@needs_corpus
 def test_the_corpus_is_complete():
     assert len(AIRCRAFT) == 18
 
 
+@needs_corpus
 @pytest.mark.parametrize("name", NAMES)
 def test_parse_is_fast_and_only_warns_yasim_warnings(name):
     t = time.perf_counter()
@@ -62,6 +63,7 @@ def _check_rows(rows, total, mm):
     return np.abs(rows[:, :3] - pos).max(), dm.max()
 
 
+@needs_corpus
 @pytest.mark.parametrize("name", TRIG)
 def test_m_table_matches_the_tool(name):
     model = load(_path(name))
@@ -124,6 +126,7 @@ def _check_report(model, report, configuration):
                                                   / np.abs(inertia).max())
 
 
+@needs_corpus
 @pytest.mark.parametrize("name", NAMES)
 def test_test_report_matches_the_tool(name):
     report = report_numbers(stored(name, "test"))
@@ -132,6 +135,7 @@ def test_test_report_matches_the_tool(name):
     _check_report(load(_path(name)), report, configuration)
 
 
+@needs_corpus
 def test_the_true_inertia_would_fail_where_yasims_quirk_matters():
     """J3Cub: YASim's tensor (static masses about their own centre) matches to 0.014 %; the
     true tensor of the same masses is 0.96 % off, beyond the 0.5 % tolerance."""
@@ -147,6 +151,7 @@ def test_the_true_inertia_would_fail_where_yasims_quirk_matters():
 SWEEP = sorted((CORPUS / "out" / "version-sweep").glob("*.xml"))
 
 
+@needs_corpus
 @pytest.mark.parametrize("path", SWEEP, ids=lambda p: p.stem)
 def test_version_sweep_matches_the_tool(path):
     """The same aircraft under every version string (ORIGINAL, 32, 2017.2, 2018.1, CURRENT,
@@ -163,6 +168,7 @@ def test_version_sweep_matches_the_tool(path):
 RPM = sorted((CORPUS / "out" / "rpm-variants").glob("*.xml"))
 
 
+@needs_corpus
 @pytest.mark.parametrize("path", RPM, ids=lambda p: p.stem)
 def test_rpm_variants_give_the_approach_state(path):
     """The Spitfire's solve fails (so the tool prints no -m table and its report is in the
@@ -177,6 +183,7 @@ def test_rpm_variants_give_the_approach_state(path):
                                   np.asarray(original.mass().masses))
 
 
+@needs_corpus
 @pytest.mark.parametrize("path", RPM, ids=lambda p: p.stem)
 def test_rpm_variant_m_rows_with_the_live_tool(path, tmp_path):
     tool = yasim_tool()
@@ -189,6 +196,7 @@ def test_rpm_variant_m_rows_with_the_live_tool(path, tmp_path):
     _check_rows(rows, total, load(path).mass())
 
 
+@needs_corpus
 def test_spitfire_cruise_and_approach_states_differ_only_in_fuel_and_payload():
     model = load(_path("Spitfire__spitfireIIa"))
     a, c = model.mass("approach"), model.mass("cruise")
@@ -201,6 +209,7 @@ def test_spitfire_cruise_and_approach_states_differ_only_in_fuel_and_payload():
 # --------------------------------------------------------------------------- structure
 
 
+@needs_corpus
 def test_f4u_chained_sections_and_a_segment_beyond_the_tip():
     model = load(_path("F4U__f4u-yasim"))
     s = model.summary()
@@ -216,6 +225,7 @@ def test_f4u_chained_sections_and_a_segment_beyond_the_tip():
     assert float(S["flap0.end"][model.structure.wings[mstab].sections[0]]) == 1.1
 
 
+@needs_corpus
 def test_pa28_twist_gives_eight_segments_per_interval():
     model = load(_path("pa28-161__pa28-161"))
     wing = model.structure.wings[model.structure.wing_of("wing")]
@@ -224,6 +234,7 @@ def test_pa28_twist_gives_eight_segments_per_interval():
     assert sum(1 for i in model.surfaces().info if i.kind == "wing") == 32
 
 
+@needs_corpus
 def test_warnings_name_what_flightjax_does_not_model_or_yasim_does_not_read():
     dc3 = load(_path("Douglas-Dc3__dc-3-yasim"))
     text = "\n".join(dc3.warnings)
@@ -240,6 +251,7 @@ def test_warnings_name_what_flightjax_does_not_model_or_yasim_does_not_read():
     assert "/controls/flight/elevator_in" in pa28  # an aircraft-specific property: held
 
 
+@needs_corpus
 @pytest.mark.parametrize("name", NAMES)
 def test_surfaces_are_well_formed(name):
     model = load(_path(name))
@@ -342,6 +354,7 @@ def test_solution_application():
     np.testing.assert_allclose(np.asarray(t.shear - s.shear), np.where(k == "hstab", 0.01, 0))
 
 
+@needs_corpus
 def test_equivalent_masses_make_a_flightjax_aircraft():
     model = load(_path("c310__c310-yasim"))
     mm = model.mass()

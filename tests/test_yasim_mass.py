@@ -5,7 +5,7 @@ import pytest
 
 import flightjax as fj
 import flightjax.yasim as fy
-from tests.yasim_helpers import AIRCRAFT, SYNTHETIC, load, load_text
+from tests.yasim_helpers import AIRCRAFT, SYNTHETIC, load, load_text, needs_corpus
 
 LBS2KG = fy._schema.LBS2KG
 C = np.array([1.0, -1.0, -1.0])
@@ -44,6 +44,7 @@ NOT_REPRESENTABLE = {
 }
 
 
+@needs_corpus
 @pytest.mark.parametrize("path", AIRCRAFT, ids=lambda p: p.stem)
 def test_equivalent_point_masses_reproduce_mass_cg_and_inertia(path):
     model = load(path)
