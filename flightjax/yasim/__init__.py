@@ -18,6 +18,10 @@ file, line, element and attribute) into a static :class:`Structure` and a
 - :func:`thruster_frames`: where the propellers, jets and thrusters push and weigh.
 """
 
+from ._build import Solution as Solution
+from ._build import YasimAircraft as YasimAircraft
+from ._build import build as build
+from ._build import load as load
 from ._controls import CONTROL_NAMES as CONTROL_NAMES
 from ._controls import ELEVATOR_TRIM as ELEVATOR_TRIM
 from ._controls import ENGINE_CHANNELS as ENGINE_CHANNELS
@@ -55,7 +59,7 @@ from ._xml import MAX_FILE_BYTES as MAX_FILE_BYTES
 from ._xml import YasimWarning as YasimWarning
 
 __all__ = [
-    "parse", "parse_text", "YasimModel", "Structure", "Numbers", "YasimWarning",
+    "load", "build", "Solution", "YasimAircraft", "parse", "parse_text", "YasimModel", "Structure", "Numbers", "YasimWarning",
     "MAX_FILE_BYTES", "surfaces", "surface_layout", "apply_solution", "YasimSurfaces",
     "SurfaceInfo", "thruster_frames", "ThrusterFrames", "mass_model", "MassModel",
     "equivalent_point_masses", "CONFIGURATIONS", "summary", "Summary", "WingSummary",

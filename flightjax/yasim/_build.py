@@ -1,0 +1,304 @@
+"""A YASim aircraft as a flightjax :class:`~flightjax.Aircraft` (docs/yasim.md, section 11).
+
+:func:`build` is pure and traceable in the file's numbers (and in the solution): the
+surfaces (:func:`~flightjax.yasim.surfaces` with the solver's drag factor, lift ratio and
+tail incidence applied), the mass model of one configuration (a point mass at YASim's CG
+carrying its total mass, and YASim's inertia tensor, which positive point masses cannot
+always reproduce, as the aircraft's inertia offset, docs/model.md equation 2.2a), the
+control map (YASim's ``<control-input>`` routing, flightjax's channels feeding the
+properties they carry and every other property held at the configuration's value) and the
+reference geometry (wing area, MAC, span). :func:`load` reads a file and builds it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import re
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._physics.aircraft import Aircraft
+from .._physics.control_map import CHANNELS, ControlMap
+from .._physics.surface import YASIM_TERMS, Surface
+from .._validation import InputError, is_concrete
+from ._controls import ELEVATOR_TRIM, channel_of, configuration_values, evaluate
+from ._geometry import YASIM_TO_FRD, apply_solution, surface_layout, surfaces
+from ._mass import mass_model
+from ._model import Numbers, YasimModel, array_namespace, parse
+from ._summary import summary
+
+__all__ = ["Solution", "YasimAircraft", "build", "load", "control_map", "surface_names"]
+
+#: The engine channels of flightjax that FlightGear's engine properties carry (the
+#: propeller-pitch lever is flightjax's ``advance``).
+_CHANNEL_ALIAS = {"propeller_pitch": "advance", "slats": "slats"}
+
+
+class Solution(eqx.Module):
+    """The five results of YASim's solver (docs/yasim.md, section 11), array leaves:
+
+    - `drag`: the drag factor (the ``yasim -test`` "Drag Coefficient" / 1000);
+    - `lift`: the lift ratio ("Lift Ratio");
+    - `aoa`: rad, the cruise angle of attack ("Cruise AoA");
+    - `tail`: rad, the tail incidence ("Tail Incidence"; with an INCIDENCE control input on
+      the hstab it is that property's value);
+    - `elevator`: the approach elevator ("Approach Elevator", the value of
+      ``/controls/flight/elevator-trim``, FlightGear's sign: positive nose down).
+    """
+
+    drag: jax.Array = eqx.field(converter=jnp.asarray)
+    lift: jax.Array = eqx.field(converter=jnp.asarray)
+    aoa: jax.Array = eqx.field(converter=jnp.asarray, default=0.0)
+    tail: jax.Array = eqx.field(converter=jnp.asarray, default=0.0)
+    elevator: jax.Array = eqx.field(converter=jnp.asarray, default=0.0)
+
+    @classmethod
+    def parse(cls, text: str) -> Solution:
+        """From ``"drag=15.683e-3,lift=114.231,aoa=0.58,tail=-1.46,elevator=-0.916"``:
+        `aoa` and `tail` in degrees, `drag` as the factor (the printed coefficient / 1000;
+        ``drag_coefficient=15.683`` gives the printed value itself). Unknown keys, missing
+        `drag` or `lift`, and non-numbers are :class:`flightjax.InputError`\\ s."""
+        values = {}
+        for part in filter(None, (p.strip() for p in text.split(","))):
+            key, sep, val = part.partition("=")
+            key = key.strip()
+            try:
+                number = float(val)
+            except ValueError:
+                number = None
+            if not sep or number is None or not np.isfinite(number):
+                raise InputError(f"--solution: {part!r} is not key=number")
+            values[key] = number
+        if "drag_coefficient" in values:
+            values["drag"] = values.pop("drag_coefficient") / 1000.0
+        unknown = sorted(set(values) - {"drag", "lift", "aoa", "tail", "elevator"})
+        if unknown:
+            raise InputError(f"--solution: unknown key(s) {unknown}; the keys are drag "
+                             "(or drag_coefficient), lift, aoa (deg), tail (deg), elevator")
+        for key in ("drag", "lift"):
+            if key not in values:
+                raise InputError(f"--solution: {key}= is missing")
+        return cls(drag=values["drag"], lift=values["lift"],
+                   aoa=np.deg2rad(values.get("aoa", 0.0)),
+                   tail=np.deg2rad(values.get("tail", 0.0)),
+                   elevator=values.get("elevator", 0.0))
+
+    @classmethod
+    def from_test_output(cls, text: str) -> Solution:
+        """From the summary that ``yasim FILE -test`` prints (its five solution lines;
+        note their limited precision)."""
+        def number(label):
+            m = re.search(rf"^{label}\s*:\s*([-+0-9.eE]+)", text, re.M)
+            if m is None:
+                raise InputError(f"yasim output: no {label!r} line")
+            return float(m.group(1))
+
+        return cls(drag=number("Drag Coefficient") / 1000.0, lift=number("Lift Ratio"),
+                   aoa=np.deg2rad(number("Cruise AoA")),
+                   tail=np.deg2rad(number("Tail Incidence")),
+                   elevator=number("Approach Elevator"))
+
+
+def surface_names(model: YasimModel) -> tuple[str, ...]:
+    """A name per surface: ``wing.s3.left``, ``hstab.s0.right``, ``vstab[1].s2``,
+    ``fuselage[0].s5``, ``weight[2]``, ``gear[1]`` (fit patterns: ``wing*.c0``)."""
+    names = []
+    for info in surface_layout(model.structure):
+        if info.kind in ("weight", "gear"):
+            names.append(info.owner)
+            continue
+        side = "" if info.side == "single" else f".{info.side}"
+        names.append(f"{info.owner}.s{info.segment}{side}")
+    return tuple(names)
+
+
+def _held_values(model: YasimModel, numbers: Numbers, configuration: str | None,
+                 solution: Solution):
+    """Property -> value of the configuration (the solver's), or {} for none."""
+    if configuration in (None, "empty"):
+        return {}
+    return configuration_values(model.structure.controls, numbers, configuration,
+                                elevator=solution.elevator, tail_incidence=solution.tail)
+
+
+def control_map(model: YasimModel, numbers: Numbers | None = None,
+                configuration: str | None = "approach", solution: Solution | None = None,
+                *, channels: bool = True) -> ControlMap:
+    """The kernel's :class:`~flightjax._physics.control_map.ControlMap` of a file.
+
+    With `channels`, every property that carries a flightjax control channel
+    (``/controls/flight/elevator`` -> ``elevator`` with FlightGear's sign, ...) reads it;
+    every other property is held at its value in `configuration` (``"approach"``,
+    ``"cruise"``: what YASim's solver sets; None: none), and a property that is neither
+    contributes 0, as in YASim. Without `channels` every property is held at the
+    configuration's value (the configuration exactly as YASim's solver runs it).
+    """
+    numbers = model.numbers if numbers is None else numbers
+    solution = Solution(drag=1.0, lift=1.0) if solution is None else solution
+    ctl = model.structure.controls
+    held = _held_values(model, numbers, configuration, solution)
+    xp = array_namespace(numbers, solution)
+    dtype = numbers.airplane["mass"].dtype
+    M = numbers.mappings
+    channel, scale, value, active = [], [], [], []
+    for m in ctl.mappings:
+        ch = channel_of(m.property) if channels else None
+        name = _CHANNEL_ALIAS.get(ch.name, ch.name) if ch is not None else ""
+        if name and name in CHANNELS:
+            channel.append((name, -1 if ch.engine is None else ch.engine))
+            scale.append(ch.sign)
+            value.append(0.0)
+            active.append(1.0)
+        else:
+            channel.append(("", -1))
+            scale.append(1.0)
+            v = held.get(m.property)
+            value.append(0.0 if v is None else v)
+            active.append(0.0 if v is None else 1.0)
+    n_s = len(surface_layout(model.structure))
+    layout = surface_layout(model.structure)
+    routes = {
+        "flap": tuple((i.flap_output, 1 if i.side == "right" else 0) for i in layout),
+        "spoiler": tuple((i.spoiler_output, 1 if i.side == "right" else 0) for i in layout),
+        "slat": tuple((i.slat_output, 0) for i in layout),
+        "incidence": tuple((i.incidence_output, 0) for i in layout),
+    }
+    rng = np.deg2rad(np.array([-20.0, 20.0]))
+    inc_range = xp.asarray(np.broadcast_to(rng, (n_s, 2)).copy(), dtype)
+
+    def arr(xs):
+        return xp.stack([xp.asarray(x, dtype) for x in xs]) if xs else xp.zeros((0,), dtype)
+
+    return ControlMap(
+        channel=tuple(channel), scale=arr(scale), value=arr(value), active=arr(active),
+        src0=xp.asarray(M["src0"], dtype), src1=xp.asarray(M["src1"], dtype),
+        dst0=xp.asarray(M["dst0"], dtype), dst1=xp.asarray(M["dst1"], dtype),
+        square=tuple(m.square for m in ctl.mappings),
+        invert=tuple(m.invert for m in ctl.mappings),
+        split=tuple(m.split for m in ctl.mappings),
+        output=tuple(m.output for m in ctl.mappings), n_outputs=len(ctl.outputs),
+        surface_parts=routes, incidence_range=inc_range, thruster_parts={})
+
+
+def _gear_extension(model, numbers, configuration, solution):
+    """Each gear's extension (n_gear,) in the configuration (1 without an EXTEND input)."""
+    layout = [i for i in surface_layout(model.structure) if i.kind == "gear"]
+    xp = array_namespace(numbers, solution)
+    dtype = numbers.airplane["mass"].dtype
+    if not layout:
+        return xp.zeros((0,), dtype)
+    held = _held_values(model, numbers, configuration, solution)
+    left, _ = evaluate(model.structure.controls, numbers.mappings, held)
+    ext = [xp.clip(left[i.extend_output], 0.0, 1.0) if i.extend_output >= 0
+           else xp.asarray(1.0, dtype) for i in layout]
+    return xp.stack([xp.asarray(e, dtype) for e in ext])
+
+
+def build(model: YasimModel, solution: Solution, configuration: str = "approach",
+          numbers: Numbers | None = None) -> Aircraft:
+    """The flightjax :class:`~flightjax.Aircraft` of a YASim model (pure, traceable in
+    `numbers` and `solution`; docs/yasim.md, section 11).
+
+    **Arguments:**
+
+    - `model`: a parsed file (:func:`flightjax.yasim.parse`).
+    - `solution`: the solver's five results (:class:`Solution`).
+    - `configuration`: the mass state and the held controls: ``"approach"`` (what
+      ``yasim -m`` and ``-test`` show), ``"cruise"`` or ``"empty"``.
+    - `numbers`: the file's numbers (default the model's; a traced or batched variant).
+
+    The thrusters are not part of this aircraft yet (propellers, jets and thrusters are
+    described in docs/yasim.md, section 8).
+    """
+    numbers = model.numbers if numbers is None else numbers
+    st = model.structure
+    s = surfaces(st, numbers, configuration)
+    s = apply_solution(s, solution.drag, solution.lift, solution.tail,
+                       tail_incidence_on_surface=st.controls.tail_incidence_property is None)
+    xp = array_namespace(s, solution)
+    layout = surface_layout(st)
+    gear = np.array([i.kind == "gear" for i in layout])
+    if gear.any():
+        ext = _gear_extension(model, numbers, configuration, solution)
+        idx = np.cumsum(gear) - 1
+        scale = xp.where(xp.asarray(gear), ext[np.where(gear, idx, 0)], 1.0)
+        s = eqx.tree_at(lambda t: t.c0, s, s.c0 * scale)
+    fields = {"position_b": s.position_b, "axes_b": s.axes_b, "c0": s.c0, "cz": s.cz,
+              "cz0": s.cz0, "stall_alpha": s.stall_alpha, "stall_width": s.stall_width,
+              "stall_peak": s.stall_peak,
+              "control_gain": xp.zeros((len(layout), 4), s.c0.dtype)}
+    fields |= {f: getattr(s, f) if f != "flap_effectiveness" else xp.ones_like(s.c0)
+               for f in YASIM_TERMS}
+    stack = _surface_stack(fields)
+    mm = mass_model(st, numbers, configuration)
+    flip = xp.asarray(YASIM_TO_FRD, mm.cg.dtype)
+    cg_b = mm.cg * flip
+    inertia_b = mm.inertia * flip[:, None] * flip[None, :]
+    sm = summary(st, numbers, configuration, mass=mm)
+    area = xp.where(sm.wing.area > 0, sm.wing.area, 1.0)
+    ac = Aircraft(masses=xp.reshape(mm.total, (1,)), mass_positions_b=cg_b[None],
+                  surfaces=stack, control_map=control_map(model, numbers, configuration,
+                                                          solution),
+                  inertia_offset_b=inertia_b, reference_area=area,
+                  reference_chord=sm.wing.mac_length, reference_span=sm.wing.span,
+                  mass_names=("yasim",), surface_names=surface_names(model))
+    return ac
+
+
+def _surface_stack(fields: dict) -> Surface:
+    """A stacked :class:`~flightjax.Surface` (with YASim's terms) from arrays with a leading
+    ``(n,)`` axis, validated where concrete (each surface, by the constructor's checks)."""
+    concrete = all(is_concrete(x) for x in jax.tree.leaves(fields))
+    template = Surface(np.zeros(3), np.eye(3), c0=1.0, flap_lift=0.1)  # extended = True
+    names = [f.name for f in dataclasses.fields(Surface) if f.name != "extended"]
+    leaves = [jnp.asarray(fields[n]) for n in names]
+    stack = jax.tree.unflatten(jax.tree.structure(template), leaves)
+    if concrete:
+        n = int(np.shape(fields["c0"])[0])
+        for i in range(n):  # the constructor's checks, surface by surface
+            Surface(**{k: np.asarray(v)[i] for k, v in fields.items()}, extended=True,
+                    name=f"surface[{i}]")
+    return stack
+
+
+@dataclasses.dataclass(frozen=True)
+class YasimAircraft:
+    """A loaded YASim aircraft (:func:`load`).
+
+    - `aircraft`: the flightjax :class:`~flightjax.Aircraft` (fly, trim, fit, sweep it).
+    - `solution`: the solver's results it was built with (:class:`Solution`).
+    - `model`: the parsed file; `configuration`: its mass state and held controls.
+    """
+
+    aircraft: Aircraft
+    solution: Solution
+    model: YasimModel
+    configuration: str
+
+
+def load(path: str | os.PathLike, *, solution: Solution | str | None = None,
+         configuration: str = "approach") -> YasimAircraft:
+    """Read a YASim aircraft file and build the aircraft YASim flies (docs/yasim.md).
+
+    **Arguments:**
+
+    - `path`: the ``.xml`` file (read safely: :func:`flightjax.yasim.parse`).
+    - `solution`: the solver's results (:class:`Solution`, or its ``key=value`` text:
+      :meth:`Solution.parse`).
+    - `configuration`: ``"approach"``, ``"cruise"`` or ``"empty"`` (masses, held
+      controls).
+
+    Raises :class:`flightjax.InputError` naming the file, the line, the element and the
+    attribute of any problem in the file.
+    """
+    model = parse(path)
+    if solution is None:
+        raise InputError("flightjax.yasim.load: give the solver's results (solution=...)")
+    if isinstance(solution, str):
+        solution = Solution.parse(solution)
+    return YasimAircraft(aircraft=build(model, solution, configuration), solution=solution,
+                         model=model, configuration=configuration)
