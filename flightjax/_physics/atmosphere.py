@@ -20,7 +20,8 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["Atmosphere", "isa", "density", "geopotential_altitude", "G0"]
+__all__ = ["Atmosphere", "Air", "isa", "density", "geopotential_altitude", "G0",
+           "yasim_atmosphere", "YASIM_R_AIR"]
 
 G0 = 9.80665  # m/s^2, standard gravity
 R_STAR = 8.31432  # N m / (mol K), the 1976 standard's gas constant
@@ -117,7 +118,81 @@ def isa(altitude_m, *, geopotential: bool = False) -> Atmosphere:
     return Atmosphere(temperature=T, pressure=p, density=rho, speed_of_sound=a)
 
 
+class Air(NamedTuple):
+    """The air an engine or a jet works in (docs/model.md, equation 5.3): each field
+    lane-shaped (``()`` for one aircraft) or broadcastable.
+
+    - `density`: kg/m^3
+    - `pressure`: Pa
+    - `temperature`: K
+    """
+
+    density: jnp.ndarray
+    pressure: jnp.ndarray
+    temperature: jnp.ndarray
+
+
 def density(altitude_m):
     """Air density, kg/m^3, of the standard atmosphere at geometric altitude (m), any
     shape (:func:`isa`'s density). (docs/model.md, equation 5.3)"""
     return isa(altitude_m).density
+
+
+# --------------------------------------------------------------------------- YASim's table
+
+#: J/(kg K), the gas constant of YASim's Atmosphere (density from pressure and temperature).
+YASIM_R_AIR = 287.058
+
+# YASim 2020.3's standard atmosphere (altitude m, T K, p Pa, rho kg/m^3): the rows of its
+# fixed table (behaviour documented in the YASim propulsion specification; values checked
+# against the 2020.3.16 binary by the prototype's author).
+_YASIM_TABLE = np.array([
+    (-900.0, 293.91, 111679.0, 1.32353), (0.0, 288.11, 101325.0, 1.22500),
+    (900.0, 282.31, 90971.0, 1.12260), (1800.0, 276.46, 81494.0, 1.02690),
+    (2700.0, 270.62, 72835.0, 0.93765), (3600.0, 264.77, 64939.0, 0.85445),
+    (4500.0, 258.93, 57752.0, 0.77704), (5400.0, 253.09, 51226.0, 0.70513),
+    (6300.0, 247.25, 45311.0, 0.63845), (7200.0, 241.41, 39963.0, 0.57671),
+    (8100.0, 235.58, 35140.0, 0.51967), (9000.0, 229.74, 30800.0, 0.46706),
+    (9900.0, 223.91, 26906.0, 0.41864), (10800.0, 218.08, 23422.0, 0.37417),
+    (11700.0, 216.66, 20335.0, 0.32699), (12600.0, 216.66, 17654.0, 0.28388),
+    (13500.0, 216.66, 15327.0, 0.24646), (14400.0, 216.66, 13308.0, 0.21399),
+    (15300.0, 216.66, 11555.0, 0.18580), (16200.0, 216.66, 10033.0, 0.16133),
+    (17100.0, 216.66, 8712.0, 0.14009), (18000.0, 216.66, 7565.0, 0.12165),
+    (18900.0, 216.66, 6570.0, 0.10564), (19812.0, 216.66, 5644.0, 0.09073),
+    (20726.0, 217.23, 4884.0, 0.07831), (21641.0, 218.39, 4235.0, 0.06755),
+    (22555.0, 219.25, 3668.0, 0.05827), (23470.0, 220.12, 3182.0, 0.05035),
+    (24384.0, 220.98, 2766.0, 0.04360), (25298.0, 221.84, 2401.0, 0.03770),
+    (26213.0, 222.71, 2087.0, 0.03265), (27127.0, 223.86, 1814.0, 0.02822),
+    (28042.0, 224.73, 1581.0, 0.02450), (28956.0, 225.59, 1368.0, 0.02112),
+    (29870.0, 226.45, 1196.0, 0.01839), (30785.0, 227.32, 1044.0, 0.01599),
+])
+
+
+def yasim_atmosphere(altitude_m) -> Atmosphere:
+    """YASim's standard atmosphere: linear interpolation in its fixed table of rows from
+    -900 m to 30785 m, the end segments extrapolated (no clamp). (docs/model.md,
+    equation 5.4)
+
+    **Arguments:** `altitude_m`: m, any shape (YASim makes no geometric/geopotential
+    distinction).
+
+    **Returns:** an :class:`Atmosphere` (K, Pa, kg/m^3 as tabulated; the speed of sound from
+    ``sqrt(1.4 R T)`` with YASim's ``R = 287.058``). Elementwise (comparisons and selects),
+    differentiable in the altitude (piecewise linear: kinks at the rows).
+    """
+    z = jnp.asarray(altitude_m)
+    if not jnp.issubdtype(z.dtype, jnp.floating):
+        z = z.astype(jnp.result_type(float))
+    dtype = z.dtype
+    rows = [tuple(jnp.asarray(x, dtype) for x in row) for row in _YASIM_TABLE]
+    # segment k joins rows k and k+1; above row k (k >= 1) the segment moves up, so the
+    # first segment also extrapolates below -900 m and the last one above 30785 m
+    lo, hi = rows[0], rows[1]
+    for k in range(1, len(rows) - 1):
+        up = z >= _YASIM_TABLE[k, 0]
+        lo = tuple(jnp.where(up, a, b) for a, b in zip(rows[k], lo, strict=True))
+        hi = tuple(jnp.where(up, a, b) for a, b in zip(rows[k + 1], hi, strict=True))
+    f = (z - lo[0]) / (hi[0] - lo[0])
+    T, p, rho = (lo[i] + f * (hi[i] - lo[i]) for i in (1, 2, 3))
+    return Atmosphere(temperature=T, pressure=p, density=rho,
+                      speed_of_sound=jnp.sqrt(GAMMA * YASIM_R_AIR * T))

@@ -24,22 +24,52 @@ cruise calibration of the propeller assumes, and it makes the propeller speed of
 fixed-pitch aircraft settle where the propeller absorbs the engine's power.) Optional
 viscous friction ``friction * omega`` is subtracted (0 at rest, so it never drives the
 propeller backwards).
+
+YASim's engines (docs/model.md, section 4.7, equations 4.16-4.19) are three more classes,
+one concept with the above (an engine torque law): :class:`YasimPistonEngine` (manifold
+pressure, mixture, turbo/supercharger, wastegate, friction, starter, magnetos),
+:class:`YasimTurbineEngine` (flat-rated torque through N2) and :class:`YasimElectricEngine`.
+Every class is evaluated by :func:`shaft_torque` with one signature, ``(engine,
+EngineControls, omega_e, Air) -> tau_e``, dispatched on the class (a static choice: an
+aircraft's engines are one stack of one class, :func:`stack_engines`). flightjax's
+continuous dynamics use the settled lags (YASim's turbo charge ``c = c*``, the turbine's
+``N2 = N2*``); :func:`yasim_charge_step` and :func:`yasim_n2_step` are YASim's one-step
+lags for its procedures (:mod:`flightjax._physics.prop_engine`).
 """
 
 from __future__ import annotations
 
+from typing import Any, NamedTuple
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .. import _validation as v
+from .atmosphere import YASIM_R_AIR, Air, yasim_atmosphere
 
-__all__ = ["PistonEngine", "engine_torque", "engine_power_available", "RHO_SEA_LEVEL"]
+__all__ = ["PistonEngine", "engine_torque", "engine_power_available", "RHO_SEA_LEVEL",
+           "EngineControls", "YasimPistonEngine", "YasimTurbineEngine", "YasimElectricEngine",
+           "ENGINE_CLASSES", "shaft_torque", "stack_engines", "needs_air",
+           "yasim_piston_torque", "yasim_charge_target", "yasim_charge_step",
+           "yasim_turbine_torque", "yasim_n2_target", "yasim_n2_step", "yasim_electric_torque"]
 
 #: kg/m^3, ISA sea-level density (docs/model.md, section 5), the reference of the density ratio.
 RHO_SEA_LEVEL = 1.225
 
 _GAGG_FERRAR = 7.55
+
+
+def _stack(cls, engines):
+    engines = list(engines)
+    if not engines:
+        raise v.InputError("engines: need at least one engine to stack")
+    kinds = sorted({type(e).__name__ for e in engines})
+    if kinds != [cls.__name__]:
+        raise v.InputError("engines: all propellers of an aircraft use the same engine "
+                           f"class, got {kinds}")
+    return jax.tree.map(lambda *xs: jnp.stack(xs), *engines)
 
 
 class PistonEngine(eqx.Module):
@@ -78,10 +108,7 @@ class PistonEngine(eqx.Module):
     @staticmethod
     def stack(engines) -> PistonEngine:
         """Stack engines into one whose leaves have a leading (n_engines,) axis."""
-        engines = list(engines)
-        if not engines:
-            raise v.InputError("engines: need at least one engine to stack")
-        return jax.tree.map(lambda *xs: jnp.stack(xs), *engines)
+        return _stack(PistonEngine, engines)
 
 
 def engine_power_available(engine: PistonEngine, throttle, density):
@@ -122,3 +149,379 @@ def engine_torque(engine: PistonEngine, throttle, omega, density):
     tau_lo = P / ws - P / ws**2 * d - P / (2.0 * ws**3) * d**2
     tau = jnp.where(above, P / w_hi, tau_lo)
     return tau - engine.friction * w
+
+
+# --------------------------------------------------------------------------- YASim's engines
+
+#: Pa, K: YASim's sea-level reference pressure and temperature inside its engines.
+YASIM_P0, YASIM_T0 = 101325.0, 288.11
+_R_PISTON = 287.1  # J/(kg K): YASim's piston engine uses its own gas constant
+_INHG = 3386.389  # Pa per inHg
+_NO_WASTEGATE = 1e6 * _INHG  # YASim's default wastegate-mp, 1e6 inHg: no limit
+_RUNNING_OMEGA = 60.0 * np.pi / 30.0  # rad/s: a piston engine runs above 60 rpm
+
+
+class EngineControls(NamedTuple):
+    """The engine controls of :func:`shaft_torque`, each broadcastable to the engine speed's
+    shape, with YASim's values when a control is not mapped (docs/model.md, section 4.7).
+
+    - `throttle`: 0 .. 1 (YASim passes -1 .. 1 on; see each law for its clamp).
+    - `mixture`: 0 .. 1 (clipped); default 1 (what yasim-proptest sets; a YASim aircraft
+      whose configuration leaves a mapped MIXTURE unset has 0, a dead piston engine).
+    - `condition`: turbine condition lever (unclipped, YASim's CONDLEVER), default 1.
+    - `boost`: piston turbo/supercharger boost control (unclipped), default 1.
+    - `wastegate`: wastegate control (unclipped), default 1.
+    - `magnetos`: 0 (off) .. 3 (both); YASim truncates to an int: < 1 off, < 3 costs 10 %
+      of the power. Default 3 (what YASim's trim uses).
+    - `starter`: != 0 cranks a piston engine that is not running; default 0.
+    """
+
+    throttle: Any = 0.0
+    mixture: Any = 1.0
+    condition: Any = 1.0
+    boost: Any = 1.0
+    wastegate: Any = 1.0
+    magnetos: Any = 3.0
+    starter: Any = 0.0
+
+
+def _scalars(name, pairs, positive=(), nonnegative=()):
+    out = {key: v.as_array(f"{name}.{key}", val, ()) for key, val in pairs}
+    for key in positive:
+        v.require_positive(f"{name}.{key}", out[key])
+    for key in nonnegative:
+        v.require_nonnegative(f"{name}.{key}", out[key])
+    return out
+
+
+class YasimPistonEngine(eqx.Module):
+    """YASim's ``<piston-engine>`` (and the legacy ``eng-power`` form of ``<propeller>``):
+    manifold pressure from throttle, turbo or supercharger and wastegate, fuel burned from
+    the mixture and the manifold density. (docs/model.md, equations 4.16-4.17)
+
+    Every field an array leaf:
+
+    - `power`: () W, rated power ``P_r`` (``eng-power``).
+    - `omega_rated`: () rad/s, rated engine speed ``omega_r`` (``eng-rpm``).
+    - `min_throttle`: () manifold-pressure fraction at closed throttle (``min-throttle``).
+    - `turbo_mul`: () boost pressure ratio at rated speed (``turbo-mul``; 1 = none).
+    - `wastegate_mp`: () Pa, the wastegate's manifold-pressure limit (``wastegate-mp``).
+    - `rho_rated`: () kg/m^3, the manifold density at which the engine makes ``P_r``
+      (1.225; with ``turbo-mul``, YASim recomputes it from the boosted pressure, 4.16).
+    - `supercharger`: () 1: the charge follows at once (``supercharger``), else 0.
+    - `turbo_lag`: () s, the charge's 90 % time (``turbo-lag``; only YASim's time step,
+      :func:`yasim_charge_step`, uses it: flightjax's dynamics use the settled charge).
+    """
+
+    power: jax.Array
+    omega_rated: jax.Array
+    min_throttle: jax.Array
+    turbo_mul: jax.Array
+    wastegate_mp: jax.Array
+    rho_rated: jax.Array
+    supercharger: jax.Array
+    turbo_lag: jax.Array
+
+    def __init__(self, power, omega_rated, *, min_throttle=0.1, turbo_mul=None,
+                 wastegate_mp=None, turbo_lag=2.0, supercharger=False, name: str = "engine"):
+        """Build and validate from YASim's attributes in SI units (W, rad/s, Pa, s).
+
+        `turbo_mul` None is YASim's engine without ``turbo-mul``: no boost, the wastegate
+        not read (no limit) and ``rho_rated = 1.225``. With `turbo_mul`, `wastegate_mp`
+        defaults to YASim's 1e6 inHg (no limit) and ``rho_rated`` is the density of
+        ``P* = min(P0 turbo_mul, wastegate_mp)`` compressed adiabatically from
+        ``(P0, T0) = (101325 Pa, 288.11 K)``. Traceable (jnp) in every number.
+        """
+        f = _scalars(name, [("power", power), ("omega_rated", omega_rated),
+                            ("min_throttle", min_throttle), ("turbo_lag", turbo_lag),
+                            ("supercharger", float(bool(supercharger)))],
+                     positive=("power", "omega_rated", "turbo_lag"))
+        v.require_range(f"{name}.min_throttle", f["min_throttle"], 0.0, 1.0)
+        if turbo_mul is None:
+            turbo = v.as_array(f"{name}.turbo_mul", 1.0, ())
+            gate = v.as_array(f"{name}.wastegate_mp", _NO_WASTEGATE, ())
+            rho_r = v.as_array(f"{name}.rho_rated", RHO_SEA_LEVEL, ())
+        else:
+            turbo = v.as_array(f"{name}.turbo_mul", turbo_mul, ())
+            gate = v.as_array(f"{name}.wastegate_mp",
+                              _NO_WASTEGATE if wastegate_mp is None else wastegate_mp, ())
+            v.require_positive(f"{name}.turbo_mul", turbo)
+            v.require_positive(f"{name}.wastegate_mp", gate)
+            p_star = jnp.minimum(YASIM_P0 * turbo, gate)
+            t_star = YASIM_T0 * (p_star / YASIM_P0) ** (2.0 / 7.0)
+            rho_r = p_star / (_R_PISTON * t_star)
+        self.power, self.omega_rated = f["power"], f["omega_rated"]
+        self.min_throttle, self.turbo_lag = f["min_throttle"], f["turbo_lag"]
+        self.supercharger = f["supercharger"]
+        self.turbo_mul, self.wastegate_mp, self.rho_rated = turbo, gate, rho_r
+
+    @staticmethod
+    def stack(engines) -> YasimPistonEngine:
+        """Stack engines into one whose leaves have a leading (n_engines,) axis."""
+        return _stack(YasimPistonEngine, engines)
+
+
+class YasimTurbineEngine(eqx.Module):
+    """YASim's ``<turbine-engine>`` (turboprop/turboshaft): torque proportional to throttle
+    and density up to a flat rating, delivered through N2. (docs/model.md, equation 4.18)
+
+    - `power`: () W (``eng-power``) and `omega_rated`: () rad/s (``eng-rpm``): with
+      `density_rated` () kg/m^3 (YASim's standard density at ``alt``) they give the maximum
+      torque ``T_max = (power / omega_rated) 1.225 / density_rated``.
+    - `flat_rating`: () W, the power limit (``flat-rating``).
+    - `n2_low_idle`, `n2_high_idle`, `n2_max`: () % (``n2-low-idle`` 50, ``n2-high-idle``
+      70, ``n2-max`` 100).
+    """
+
+    power: jax.Array
+    omega_rated: jax.Array
+    density_rated: jax.Array
+    flat_rating: jax.Array
+    n2_low_idle: jax.Array
+    n2_high_idle: jax.Array
+    n2_max: jax.Array
+
+    def __init__(self, power, omega_rated, flat_rating, *, altitude_rated=None,
+                 density_rated=None, n2_low_idle=50.0, n2_high_idle=70.0, n2_max=100.0,
+                 name: str = "engine"):
+        """Build and validate from YASim's attributes in SI units (W, rad/s, m, W).
+
+        Give exactly one of `altitude_rated` (m, YASim's ``alt``; the density then comes
+        from :func:`flightjax._physics.atmosphere.yasim_atmosphere`) and `density_rated`.
+        Traceable (jnp) in every number.
+        """
+        if (altitude_rated is None) == (density_rated is None):
+            raise v.InputError(f"{name}.density_rated: give exactly one of altitude_rated "
+                               "and density_rated")
+        if density_rated is None:
+            alt = v.as_array(f"{name}.altitude_rated", altitude_rated, ())
+            density_rated = yasim_atmosphere(alt).density
+        f = _scalars(name, [("power", power), ("omega_rated", omega_rated),
+                            ("density_rated", density_rated), ("flat_rating", flat_rating),
+                            ("n2_low_idle", n2_low_idle), ("n2_high_idle", n2_high_idle),
+                            ("n2_max", n2_max)],
+                     positive=("power", "omega_rated", "density_rated", "flat_rating"))
+        if all(v.is_concrete(f[k]) for k in ("n2_low_idle", "n2_high_idle", "n2_max")):
+            if not float(f["n2_max"]) > max(float(f["n2_low_idle"]), float(f["n2_high_idle"])):
+                raise v.InputError(f"{name}.n2_max: must exceed both idle N2 values, got "
+                                   f"{float(f['n2_max'])!r}")
+        for key, val in f.items():
+            setattr(self, key, val)
+
+    @staticmethod
+    def stack(engines) -> YasimTurbineEngine:
+        """Stack engines into one whose leaves have a leading (n_engines,) axis."""
+        return _stack(YasimTurbineEngine, engines)
+
+
+class YasimElectricEngine(eqx.Module):
+    """YASim's ``<electric-engine>``: an ideal DC motor whose terminal voltage is the
+    throttle above 5 %. (docs/model.md, equation 4.19)
+
+    - `voltage`: () V (``voltage``).
+    - `kv`: () rad/s per V, the speed constant (``Kv`` in rpm/V times pi/30).
+    - `resistance`: () ohm (``Rm``).
+    """
+
+    voltage: jax.Array
+    kv: jax.Array
+    resistance: jax.Array
+
+    def __init__(self, voltage, kv, resistance, *, name: str = "engine"):
+        """Build and validate from YASim's attributes in SI units (V, rad/s/V, ohm)."""
+        f = _scalars(name, [("voltage", voltage), ("kv", kv), ("resistance", resistance)],
+                     positive=("voltage", "kv", "resistance"))
+        for key, val in f.items():
+            setattr(self, key, val)
+
+    @staticmethod
+    def stack(engines) -> YasimElectricEngine:
+        """Stack engines into one whose leaves have a leading (n_engines,) axis."""
+        return _stack(YasimElectricEngine, engines)
+
+
+#: The engine classes an aircraft's ``engines`` stack may be (one class per aircraft).
+ENGINE_CLASSES = (PistonEngine, YasimPistonEngine, YasimTurbineEngine, YasimElectricEngine)
+
+
+def stack_engines(engines):
+    """Stack engines of one class (:data:`ENGINE_CLASSES`) into one with a leading
+    ``(n_engines,)`` axis on every leaf. (docs/model.md, section 4.7)
+
+    Raises :class:`flightjax.InputError` when they are of different classes: all
+    propellers of an aircraft use one engine class (the kernel dispatches on it).
+    """
+    engines = list(engines)
+    if not engines:
+        raise v.InputError("engines: need at least one engine to stack")
+    cls = type(engines[0])
+    if cls not in ENGINE_CLASSES:
+        raise v.InputError(f"engines: not an engine class: {cls.__name__}")
+    return _stack(cls, engines)
+
+
+def needs_air(engine) -> bool:
+    """Whether the engine's law needs the air's pressure and temperature, not only its
+    density (a static property of the class). (docs/model.md, section 4.7)"""
+    return isinstance(engine, YasimPistonEngine | YasimTurbineEngine)
+
+
+def _supercharged_or_running(engine, running):
+    return (engine.supercharger > 0) | running
+
+
+def _running(controls: EngineControls, omega_e):
+    return (jnp.abs(controls.magnetos) >= 1.0) & (omega_e > _RUNNING_OMEGA)
+
+
+def yasim_charge_target(engine: YasimPistonEngine, controls: EngineControls, omega_e):
+    """``(c*, c*_lag)``: the charge (manifold-pressure ratio) the boost makes at the engine
+    speed, and the value YASim's lag approaches (``c*`` reduced to ``1 + (c* - 1)/4`` while
+    a non-supercharged engine is not running). (docs/model.md, equation 4.16)
+
+    All shapes broadcast (``()`` for one engine); `omega_e` rad/s (engine speed).
+    """
+    x = omega_e / engine.omega_rated
+    pos = x > 0
+    xs = jnp.where(pos, x, 1.0)
+    # 1.795206541 * 0.55620178^x * x^1.246708471: 1 near the rated speed, 0 at rest
+    rpm_factor = jnp.where(pos, 1.795206541 * jnp.exp(xs * np.log(0.55620178)
+                                                      + 1.246708471 * jnp.log(xs)), 0.0)
+    target = 1.0 + controls.boost * (engine.turbo_mul - 1.0) * rpm_factor
+    running = _running(controls, omega_e)
+    lagged = jnp.where(_supercharged_or_running(engine, running), target,
+                       1.0 + 0.25 * (target - 1.0))
+    return target, lagged
+
+
+def yasim_piston_torque(engine: YasimPistonEngine, controls: EngineControls, omega_e,
+                        air: Air, charge=None):
+    """YASim's piston-engine shaft torque (N m) at engine speed `omega_e` (rad/s).
+    (docs/model.md, equations 4.16-4.17)
+
+    **Arguments:** `engine`; `controls` (:class:`EngineControls`; throttle clipped to
+    [0, 1], mixture to [0, 1]); `omega_e` rad/s; `air` (:class:`Air`: the ambient pressure
+    Pa and temperature K are used); `charge`: the charge state of YASim's lag, or None for
+    the settled charge (flightjax's dynamics and YASim's trim). Shapes broadcast.
+
+    **Returns:** N m, positive driving. Finite everywhere: where YASim computes a power of a
+    negative manifold pressure (negative throttle, or ``min_throttle - 0.008 turbo_mul < 0``
+    at closed throttle) the engine burns nothing here instead of a NaN.
+    """
+    P, T = air.pressure, air.temperature
+    w = omega_e
+    running = _running(controls, w)
+    target, lagged = yasim_charge_target(engine, controls, w)
+    c = lagged if charge is None else jnp.where(engine.supercharger > 0, target, charge)
+    m = engine.min_throttle - 0.008 * engine.turbo_mul
+    thr = jnp.clip(controls.throttle, 0.0, 1.0)
+    mp = P * c
+    mp = jnp.where(running, mp * (m + (1.0 - m) * thr), mp)
+    c_safe = jnp.where(c > 0, c, 1.0)
+    mp = jnp.minimum(mp, jnp.maximum(controls.wastegate * engine.wastegate_mp, mp / c_safe))
+    ratio = mp / P
+    ok = ratio > 0
+    # manifold density mp / (R_p T (mp/P)^(2/7)) = P / (R_p T) (mp/P)^(5/7)
+    rho_m = jnp.where(ok, P / (_R_PISTON * T)
+                      * jnp.exp((5.0 / 7.0) * jnp.log(jnp.where(ok, ratio, 1.0))), 0.0)
+    x = w / engine.omega_rated
+    # fuel flow and burnable fuel per f_0 (the rated flow), divided by x = omega/omega_r:
+    # both are proportional to x, which cancels from their ratio and from the torque
+    # power / omega = P_r x burned / omega = (P_r / omega_r) burned
+    fuel = jnp.clip(controls.mixture, 0.0, 1.0) * (1.1 * 11.0 / 8.0)
+    burnable = rho_m / engine.rho_rated
+    okb = burnable > 0
+    r = fuel / jnp.where(okb, burnable, 1.0)
+    rich = fuel + (burnable - fuel) * (r - 0.625) * (4.0 / 3.0)
+    burned = jnp.where(r < 0.625, fuel, jnp.where(r > 1.375, burnable, rich))
+    burned = jnp.where(okb & running, burned, 0.0)
+    burned = jnp.where(controls.magnetos < 3.0, 0.9 * burned, burned)
+    unit = engine.power / engine.omega_rated
+    tau = unit * burned  # 0 unless running (above 60 rpm)
+    tau = jnp.where((controls.starter != 0) & ~running, tau + 0.15 * unit, tau)
+    friction = 0.08 * unit * jnp.minimum(1.0, 2.0 - 2.0 * x)
+    return jnp.where((w > 0) & (x < 1.0), tau - friction, tau)
+
+
+def yasim_charge_step(engine: YasimPistonEngine, controls: EngineControls, omega_e, charge,
+                      dt):
+    """YASim's charge after one time step `dt` (s) of its lag (implicit Euler, 90 % in
+    ``turbo_lag``; a supercharger follows at once). (docs/model.md, equation 4.16)"""
+    target, lagged = yasim_charge_target(engine, controls, omega_e)
+    c = jnp.where(engine.supercharger > 0, target, charge)
+    k = 2.3 / engine.turbo_lag
+    return (c + dt * k * lagged) / (1.0 + dt * k)
+
+
+def _turbine_parts(engine: YasimTurbineEngine, controls: EngineControls, omega_e, air: Air):
+    rho = air.pressure / (YASIM_R_AIR * air.temperature)
+    full = engine.power / engine.omega_rated * (rho / engine.density_rated)  # T_max rho/1.225
+    tau = jnp.clip(controls.throttle, -1.0, 1.0) * full
+    over = tau * omega_e > engine.flat_rating  # implies omega_e != 0
+    tau = jnp.where(over, engine.flat_rating / jnp.where(over, omega_e, 1.0), tau)
+    n2_min = engine.n2_low_idle + (engine.n2_high_idle - engine.n2_low_idle) * controls.condition
+    span = engine.n2_max - n2_min
+    running = controls.condition > 0.001
+    target = jnp.where(running, n2_min + span * (tau / full), 0.0)
+    return full, n2_min, span, target
+
+
+def yasim_n2_target(engine: YasimTurbineEngine, controls: EngineControls, omega_e, air: Air):
+    """The turbine's N2 target (%) at the controls, engine speed (rad/s) and air (its
+    pressure and temperature give the density, ``rho = p / (287.058 T)``); 0 with the
+    condition lever at or below 0.001. (docs/model.md, equation 4.18)"""
+    return _turbine_parts(engine, controls, omega_e, air)[3]
+
+
+def yasim_turbine_torque(engine: YasimTurbineEngine, controls: EngineControls, omega_e,
+                         air: Air, n2=None):
+    """YASim's turbine shaft torque (N m) at engine speed `omega_e` (rad/s), with N2 `n2`
+    (%, YASim's lagged state) or None for the settled ``N2 = N2*`` (flightjax's dynamics,
+    YASim's trim): then the flat-rated ``throttle T_max rho/1.225`` while the condition
+    lever is above 0.001, and a braking ``-N2_min/(N2_max - N2_min) T_max rho/1.225`` below.
+    Throttle clipped to [-1, 1] as YASim's thruster does. (docs/model.md, equation 4.18)"""
+    full, n2_min, span, target = _turbine_parts(engine, controls, omega_e, air)
+    n2 = target if n2 is None else n2
+    return (n2 - n2_min) / jnp.where(span != 0, span, 1.0) * full
+
+
+def yasim_n2_step(engine: YasimTurbineEngine, controls: EngineControls, omega_e, air: Air, n2,
+                  dt):
+    """YASim's N2 (%) after one time step `dt` (s): ``(N2 + 1.15 dt N2*) / (1 + 1.15 dt)``.
+    (docs/model.md, equation 4.18)"""
+    target = yasim_n2_target(engine, controls, omega_e, air)
+    return (n2 + 1.15 * dt * target) / (1.0 + 1.15 * dt)
+
+
+def yasim_electric_torque(engine: YasimElectricEngine, controls: EngineControls, omega_e):
+    """YASim's electric motor torque (N m) at speed `omega_e` (rad/s): with ``omega_0 =
+    voltage kv`` and the stall torque ``tau_0 = voltage / (kv R)``,
+    ``((throttle - 0.05) / 0.95 - omega_e / omega_0) tau_0`` above 5 % throttle, else 0.
+    (docs/model.md, equation 4.19)"""
+    thr = jnp.clip(controls.throttle, -1.0, 1.0)
+    omega0 = engine.voltage * engine.kv
+    tau0 = engine.voltage / (engine.kv * engine.resistance)
+    return jnp.where(thr > 0.05, ((thr - 0.05) / 0.95 - omega_e / omega0) * tau0, 0.0)
+
+
+def shaft_torque(engine, controls: EngineControls, omega_e, air: Air, *, charge=None,
+                 n2=None):
+    """The engine's shaft torque (N m) at engine speed `omega_e` (rad/s), for every engine
+    class, dispatched statically on the class. (docs/model.md, equations 4.6, 4.16-4.19)
+
+    **Arguments:** `engine` (one of :data:`ENGINE_CLASSES`, single or in the kernel layout);
+    `controls` (:class:`EngineControls`); `omega_e` rad/s; `air` (:class:`Air`; flightjax's
+    :class:`PistonEngine` and YASim's electric motor read only what they need: the density,
+    nothing); `charge`, `n2`: YASim's lag states (None: settled). Shapes broadcast.
+
+    **Returns:** N m, positive driving the propeller.
+    """
+    if isinstance(engine, PistonEngine):
+        return engine_torque(engine, controls.throttle, omega_e, air.density)
+    if isinstance(engine, YasimPistonEngine):
+        return yasim_piston_torque(engine, controls, omega_e, air, charge)
+    if isinstance(engine, YasimTurbineEngine):
+        return yasim_turbine_torque(engine, controls, omega_e, air, n2)
+    if isinstance(engine, YasimElectricEngine):
+        return yasim_electric_torque(engine, controls, omega_e)
+    raise v.InputError(f"engines: not an engine class: {type(engine).__name__}")

@@ -23,6 +23,10 @@ Because ``s`` integrates the error, the governor holds the target exactly in ste
 (no droop). With ``k = Propeller.governor_gain = 0`` the pitch is fixed. The rate is set to
 zero when the pitch sits on a stop and the command pushes further (anti-windup, so leaving
 the stop is immediate), and is scaled by ``1 - f`` while feathering.
+
+A manual-pitch propeller (``Propeller.manual_pitch = 1``, YASim's ``manual-pitch``) takes
+its pitch from a command ``p`` in [0, 1] instead, ``J0_gov = J0 2^(2 - 4 p)`` (no stops, as
+in YASim; docs/model.md, equation 4.15), and its pitch state does not move.
 """
 
 from __future__ import annotations
@@ -34,19 +38,24 @@ from .propeller import Propeller
 __all__ = ["effective_J0", "pitch_rate"]
 
 
-def effective_J0(propeller: Propeller, prop_pitch, prop_feather):
-    """The effective ``J0`` (m, shape ()) of one propeller. (docs/model.md, equation 4.7)
+def effective_J0(propeller: Propeller, prop_pitch, prop_feather, pitch_command=0.0):
+    """The effective ``J0`` (m, shape ()) of one propeller. (docs/model.md, equations 4.7,
+    4.15)
 
     **Arguments:**
 
     - `propeller`: a single :class:`Propeller`.
     - `prop_pitch`: () the pitch state ``s = log(J0_gov / J0)``.
     - `prop_feather`: () 0 (normal) .. 1 (feathered); clipped.
+    - `pitch_command`: () 0 .. 1 (clipped), the pitch of a manual-pitch propeller
+      (``propeller.manual_pitch = 1``; YASim's PROPPITCH); ignored by the others.
 
     **Returns:** () m, ``J0_eff`` of the module docstring.
     """
     f = jnp.clip(prop_feather, 0.0, 1.0)
     J0_gov = jnp.clip(propeller.J0 * jnp.exp(prop_pitch), propeller.J0_fine, propeller.J0_coarse)
+    J0_manual = propeller.J0 * jnp.exp2(2.0 - 4.0 * jnp.clip(pitch_command, 0.0, 1.0))
+    J0_gov = jnp.where(propeller.manual_pitch > 0, J0_manual, J0_gov)
     return jnp.exp((1.0 - f) * jnp.log(J0_gov) + f * jnp.log(propeller.J0_feather))
 
 
@@ -63,7 +72,8 @@ def pitch_rate(propeller: Propeller, omega, prop_pitch, prop_speed_target, prop_
       ``propeller.omega_target``.
     - `prop_feather`: () 0 .. 1.
 
-    **Returns:** () 1/s. Zero for a fixed-pitch propeller (``governor_gain = 0``).
+    **Returns:** () 1/s. Zero for a fixed-pitch propeller (``governor_gain = 0``) and a
+    manual-pitch one.
     """
     target = jnp.where(prop_speed_target > 0, prop_speed_target, propeller.omega_target)
     ok = target > 0
@@ -72,5 +82,5 @@ def pitch_rate(propeller: Propeller, omega, prop_pitch, prop_speed_target, prop_
     J0_raw = propeller.J0 * jnp.exp(prop_pitch)
     at_fine = (J0_raw <= propeller.J0_fine) & (rate < 0)
     at_coarse = (J0_raw >= propeller.J0_coarse) & (rate > 0)
-    rate = jnp.where(at_fine | at_coarse, 0.0, rate)
+    rate = jnp.where(at_fine | at_coarse | (propeller.manual_pitch > 0), 0.0, rate)
     return rate * (1.0 - jnp.clip(prop_feather, 0.0, 1.0))

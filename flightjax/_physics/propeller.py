@@ -19,6 +19,12 @@ directly, so ``omega = 0`` is an ordinary point, and the torque uses
 0 .. 100 (100 is the feather pitch). For ``J0 >> r`` the stall bound
 ``lambda_s = 1 - r / (4 J0)`` approaches 1 and float32 loses the difference once
 ``r / J0`` nears 1e-7 (``J0 / r`` of a few million): far outside that range.
+
+YASim's shipped law (``law="yasim"``, docs/model.md section 4.6, equations 4.11-4.13) is a
+variant selected by a static field: no ``lambda_s`` clamp but an optional take-off cap
+``C_max`` on the thrust coefficient, and above ``lambda = 1`` the thrust continues its
+straight line while the torque falls linearly to zero at ``lambda = 1.2``. The note's law
+(``law="note"``, the default) is evaluated by exactly the code it always was.
 """
 
 from __future__ import annotations
@@ -30,7 +36,15 @@ import numpy as np
 
 from .. import _validation as v
 
-__all__ = ["Propeller", "propeller_forces", "efficiency_constants"]
+__all__ = ["Propeller", "propeller_forces", "efficiency_constants", "takeoff_thrust_cap",
+           "LAWS", "YASIM_WINDMILL_LAMBDA"]
+
+#: The propeller laws (the static field ``Propeller.law``).
+LAWS = ("note", "yasim")
+
+#: YASim's windmilling rule: the torque falls linearly from its value at ``lambda = 1`` to
+#: zero here (docs/model.md, equation 4.12).
+YASIM_WINDMILL_LAMBDA = 1.2
 
 
 def efficiency_constants(n: int) -> tuple[float, float]:
@@ -71,7 +85,18 @@ class Propeller(eqx.Module):
       :mod:`flightjax.governor`); `J0_feather`: () m, the feathered ``J0`` (default 100).
     - `governor_gain`: () 1/s, constant-speed governor gain; 0 is a fixed-pitch propeller.
     - `omega_target`: () rad/s, the governor's default target speed.
+    - `C_max`: () the take-off cap of the thrust coefficient ``C`` of YASim's law (equation
+      4.11); ``inf`` (the default) is no cap. Only ``law="yasim"`` has one.
+    - `gear_ratio`: () propeller speed / engine speed (YASim's ``gear-ratio``; default 1).
+      The state is the propeller speed; the engine turns at ``omega / gear_ratio`` and
+      drives the propeller with ``tau_e / gear_ratio`` (equation 4.14).
+    - `manual_pitch`: () 1 for a manual-pitch propeller (YASim's ``manual-pitch``:
+      ``J0_eff = J0 2^(2 - 4 p)`` from the pitch command ``p``, equation 4.15), else 0.
     - `n`: static int, the efficiency exponent (8: the note's model; 4: YASim's).
+    - `law`: static str, ``"note"`` (equations 4.3-4.5) or ``"yasim"`` (4.11-4.13).
+
+    `spin` may be 0: a contra-rotating pair (YASim's ``contra``), which puts neither an
+    engine reaction nor rotor momentum on the airframe.
     """
 
     position_b: jax.Array
@@ -87,31 +112,54 @@ class Propeller(eqx.Module):
     J0_feather: jax.Array
     governor_gain: jax.Array
     omega_target: jax.Array
+    C_max: jax.Array
+    gear_ratio: jax.Array
+    manual_pitch: jax.Array
     n: int = eqx.field(static=True, default=8)
+    law: str = eqx.field(static=True, default="note")
 
     def __init__(self, *, J0, F0, radius, inertia, eta_c=0.85, position_b=(0.0, 0.0, 0.0),
-                 axis_b=(1.0, 0.0, 0.0), spin=1.0, n: int = 8, J0_fine=None, J0_coarse=None,
-                 J0_feather=100.0, governor_gain=0.0, omega_target=0.0, name: str = "prop"):
+                 axis_b=(1.0, 0.0, 0.0), spin=1.0, n: int | None = None, J0_fine=None,
+                 J0_coarse=None, J0_feather=100.0, governor_gain=0.0, omega_target=0.0,
+                 C_max=float("inf"), gear_ratio=1.0, manual_pitch=0.0, law: str = "note",
+                 name: str = "prop"):
         """Build and validate a propeller from its model coefficients.
 
         `J0_fine` / `J0_coarse` default to ``J0 / 4`` and ``min(4 J0, J0_feather)``.
-        `omega_target` must be > 0 when `governor_gain` > 0. `name` is used in error
-        messages only. See :meth:`from_cruise` for the calibration from cruise figures.
+        `omega_target` must be > 0 when `governor_gain` > 0. `n` defaults to 8 for the
+        note's law and 4 for YASim's. A finite `C_max` needs ``law="yasim"``. `name` is
+        used in error messages only. See :meth:`from_cruise` for the calibration from
+        cruise figures.
         """
+        if law not in LAWS:
+            raise v.InputError(f"{name}.law: must be one of {LAWS}, got {law!r}")
+        if n is None:
+            n = 4 if law == "yasim" else 8
         if not isinstance(n, int | np.integer) or isinstance(n, bool) or n < 2:
             raise v.InputError(f"{name}.n: must be an int >= 2, got {n!r}")
         scal = {}
         for key, val in [("inertia", inertia), ("radius", radius), ("J0", J0), ("F0", F0),
                          ("eta_c", eta_c), ("J0_feather", J0_feather), ("spin", spin),
-                         ("governor_gain", governor_gain), ("omega_target", omega_target)]:
+                         ("governor_gain", governor_gain), ("omega_target", omega_target),
+                         ("gear_ratio", gear_ratio), ("manual_pitch", manual_pitch)]:
             scal[key] = v.as_array(f"{name}.{key}", val, ())
-        for key in ("inertia", "radius", "J0", "F0", "J0_feather"):
+        scal["C_max"] = v.as_array(f"{name}.C_max", C_max, (), finite=False)
+        for key in ("inertia", "radius", "J0", "F0", "J0_feather", "gear_ratio", "C_max"):
             v.require_positive(f"{name}.{key}", scal[key])
         v.require_range(f"{name}.eta_c", scal["eta_c"], 0.0, 1.0, lo_open=True)
         v.require_nonnegative(f"{name}.governor_gain", scal["governor_gain"])
         v.require_nonnegative(f"{name}.omega_target", scal["omega_target"])
-        if v.is_concrete(scal["spin"]) and float(abs(scal["spin"])) != 1.0:
-            raise v.InputError(f"{name}.spin: must be +1 or -1, got {float(scal['spin'])!r}")
+        if v.is_concrete(scal["spin"]) and float(abs(scal["spin"])) not in (0.0, 1.0):
+            raise v.InputError(f"{name}.spin: must be +1 or -1 (or 0: a contra-rotating "
+                               f"pair), got {float(scal['spin'])!r}")
+        if (v.is_concrete(scal["manual_pitch"])
+                and float(scal["manual_pitch"]) not in (0.0, 1.0)):
+            raise v.InputError(f"{name}.manual_pitch: must be 0 or 1, got "
+                               f"{float(scal['manual_pitch'])!r}")
+        if (law == "note" and v.is_concrete(scal["C_max"])
+                and np.isfinite(float(scal["C_max"]))):
+            raise v.InputError(f"{name}.C_max: a take-off thrust cap is part of YASim's law "
+                               f"(law='yasim'), got {float(scal['C_max'])!r} with law='note'")
         if (v.is_concrete(scal["governor_gain"]) and v.is_concrete(scal["omega_target"])
                 and float(scal["governor_gain"]) > 0 and float(scal["omega_target"]) <= 0):
             raise v.InputError(f"{name}.omega_target: must be > 0 when governor_gain > 0, "
@@ -141,11 +189,12 @@ class Propeller(eqx.Module):
         for key, val in scal.items():
             setattr(self, key, val)
         self.n = int(n)
+        self.law = law
 
     @classmethod
     def from_cruise(cls, v_cruise, omega_cruise, *, power_cruise, radius, density_cruise=None,
-                    altitude_cruise=None, eta_cruise=0.85, inertia, n: int = 8,
-                    name: str = "prop", **kwargs) -> Propeller:
+                    altitude_cruise=None, eta_cruise=0.85, inertia, n: int | None = None,
+                    law: str = "note", name: str = "prop", **kwargs) -> Propeller:
         """Calibrate ``J0`` and ``F0`` from one cruise point (docs/model.md, equation 4.2).
 
         ``J0 = v_c / (omega_c lambda_c)`` and
@@ -164,9 +213,13 @@ class Propeller(eqx.Module):
           atmosphere (:func:`flightjax.atmosphere.isa`). Exactly one of the two.
         - `eta_cruise`: peak efficiency ``eta_c`` in (0, 1].
         - `inertia`: kg m^2, rotor moment of inertia about its axis.
-        - `n`: efficiency exponent (8, or 4 for YASim's shipped model).
+        - `n`: efficiency exponent (default 8 for the note's law, 4 for YASim's).
+        - `law`: ``"note"`` or ``"yasim"`` (YASim's shipped law, equations 4.11-4.13; its
+          calibration is the same (4.2), and a YASim file's cruise density is that of
+          :func:`flightjax._physics.atmosphere.yasim_atmosphere` at its cruise altitude).
         - `kwargs`: the other fields of :class:`Propeller` (`position_b`, `axis_b`, `spin`,
-          pitch stops, `governor_gain`, ...). `omega_target` defaults to `omega_cruise`.
+          pitch stops, `governor_gain`, `C_max`, `gear_ratio`, ...). `omega_target`
+          defaults to `omega_cruise`.
 
         **Returns:** a :class:`Propeller`.
 
@@ -174,6 +227,7 @@ class Propeller(eqx.Module):
         is not below ``lambda_c``, i.e. ``J0 >= r / (4 (1 - lambda_c))`` (about ``1.04 r`` for
         n = 8): the thrust clamp would then act at cruise and the cruise figures could not be
         reproduced. Use a larger characteristic radius (or a higher cruise propeller speed).
+        YASim's law has no such clamp and no such check.
         """
         vc = v.as_array(f"{name}.v_cruise", v_cruise, ())
         wc = v.as_array(f"{name}.omega_cruise", omega_cruise, ())
@@ -195,12 +249,16 @@ class Propeller(eqx.Module):
         else:
             rho = v.as_array(f"{name}.density_cruise", density_cruise, ())
         v.require_positive(f"{name}.density_cruise", rho)
+        if law not in LAWS:
+            raise v.InputError(f"{name}.law: must be one of {LAWS}, got {law!r}")
+        if n is None:
+            n = 4 if law == "yasim" else 8
         if not isinstance(n, int | np.integer) or isinstance(n, bool) or n < 2:
             raise v.InputError(f"{name}.n: must be an int >= 2, got {n!r}")
         lam_c, _ = efficiency_constants(int(n))
         J0 = vc / (wc * lam_c)
         F0 = 2.0 * eta * Pc / (rho * vc * (vc**2 + (r * wc) ** 2))
-        if v.is_concrete(J0) and v.is_concrete(r):
+        if law == "note" and v.is_concrete(J0) and v.is_concrete(r):
             J0_max = float(r) / (4.0 * (1.0 - lam_c))
             if float(J0) >= J0_max:
                 raise v.InputError(
@@ -209,8 +267,8 @@ class Propeller(eqx.Module):
                     f"{J0_max:.6g} m (radius {float(r):.6g} m); increase the radius or the "
                     "cruise propeller speed")
         kwargs.setdefault("omega_target", wc)
-        return cls(J0=J0, F0=F0, radius=r, inertia=inertia, eta_c=eta, n=int(n), name=name,
-                   **kwargs)
+        return cls(J0=J0, F0=F0, radius=r, inertia=inertia, eta_c=eta, n=int(n), law=law,
+                   name=name, **kwargs)
 
     @staticmethod
     def stack(propellers) -> Propeller:
@@ -218,9 +276,15 @@ class Propeller(eqx.Module):
         propellers = list(propellers)
         if not propellers:
             raise v.InputError("propellers: need at least one propeller to stack")
+        if not all(isinstance(p, Propeller) for p in propellers):
+            kinds = sorted({type(p).__name__ for p in propellers})
+            raise v.InputError(f"propellers: all must be Propeller, got {kinds}")
         ns = {p.n for p in propellers}
         if len(ns) != 1:
             raise v.InputError(f"propellers: all must share the exponent n, got {sorted(ns)}")
+        laws = {p.law for p in propellers}
+        if len(laws) != 1:
+            raise v.InputError(f"propellers: all must share the law, got {sorted(laws)}")
         return jax.tree.map(lambda *xs: jnp.stack(xs), *propellers)
 
 
@@ -239,7 +303,14 @@ def propeller_forces(propeller: Propeller, v_axial, omega, density, *, J0=None):
 
     **Returns:** ``(thrust, torque)``: () N along the axis (negative: drag), and () N m,
     the aerodynamic torque opposing the rotation (negative: the air drives the rotor).
+
+    With ``propeller.law == "yasim"`` this is YASim's law (docs/model.md, equations
+    4.11-4.13), where `omega` <= 0.001 rad/s counts as 0.001 (YASim's floor) and the
+    ``V^2`` of the dynamic pressure takes the raw `omega` and `v_axial`.
     """
+    if propeller.law == "yasim":
+        return _yasim_forces(propeller, v_axial, omega, density,
+                             propeller.J0 if J0 is None else J0)
     lam_c, beta = efficiency_constants(propeller.n)
     J0 = propeller.J0 if J0 is None else J0
     r, F0, eta_c = propeller.radius, propeller.F0, propeller.eta_c
@@ -273,3 +344,54 @@ def propeller_forces(propeller: Propeller, v_axial, omega, density, *, J0=None):
     thrust = jnp.where(windmill, -thrust_x, thrust_x)
     torque = jnp.where(windmill, 2.0 * torque_1 - torque_x, torque_x)
     return thrust, torque
+
+
+def _yasim_forces(propeller: Propeller, v_axial, omega, density, J):
+    """YASim 2020.3's propeller law (docs/model.md, equations 4.11-4.13), branch-free."""
+    n = propeller.n
+    lam_c, beta = efficiency_constants(n)
+    r, F0, eta_c = propeller.radius, propeller.F0, propeller.eta_c
+    half_rho_V2_F0 = 0.5 * density * (v_axial**2 + (r * omega) ** 2) * F0  # raw v, omega
+    vp = jnp.maximum(v_axial, 0.0)
+    w = jnp.maximum(omega, 0.001)  # YASim's floor: a finite denominator everywhere
+    lam = (vp / w) / J  # YASim's order of operations (its lambda == 1 test is exact)
+    # YASim moves lambda = 1 exactly to 0.9999 (its thrust / gamma is 0/0 there): the same
+    # value, with the derivative of lambda itself (the geometric sum below has no pole)
+    lam = jnp.where(lam == 1.0, lam - 1e-4, lam)
+    C = (1.0 - lam) / (1.0 - lam_c)
+    capped = C > propeller.C_max
+    C_cap = jnp.where(capped, propeller.C_max, 1.0)  # no inf in the unselected branch
+    C = jnp.where(capped, C_cap, C)
+    thrust = half_rho_V2_F0 * C
+    torque_scale = half_rho_V2_F0 * J / (eta_c * beta * (1.0 - lam_c))
+    # lambda <= 1: torque = thrust / gamma, gamma = (eta_c beta / J)(1 - lambda^n); uncapped
+    # that is torque_scale / (1 + lambda + ... + lambda^(n-1)) (no 0/0 at lambda = 1)
+    x = jnp.minimum(lam, 1.0)
+    normal = torque_scale / _geometric_sum(x, n)
+    lam_cap = jnp.where(capped, lam, 0.0)  # capped implies lambda < 1
+    capped_torque = (half_rho_V2_F0 * C_cap * J
+                     / (eta_c * beta * (1.0 - lam_cap**n)))
+    # lambda > 1: from tau(1) = torque_scale / n down to 0 at YASIM_WINDMILL_LAMBDA, linearly
+    windmill = lam > 1.0
+    falling = 1.0 - (lam - 1.0) / (YASIM_WINDMILL_LAMBDA - 1.0)
+    torque = jnp.where(windmill, torque_scale / n * falling,
+                       jnp.where(capped, capped_torque, normal))
+    return thrust, torque
+
+
+def takeoff_thrust_cap(propeller: Propeller, power, omega, density=1.225):
+    """YASim's take-off cap ``C_max`` of the thrust coefficient (docs/model.md, equation
+    4.11): the ``C`` at which the static torque at `omega` equals ``power / omega``,
+    evaluated at the design pitch ``J0`` and sea-level density.
+
+    **Arguments:** `propeller` (its `J0`, `F0`, `radius`, `eta_c`, `n`); `power`: W,
+    YASim's ``takeoff-power``; `omega`: rad/s, ``takeoff-rpm`` as a propeller speed;
+    `density`: kg/m^3 (YASim: 1.225).
+
+    **Returns:** () ``C_max = (P0 / omega0) (eta_c beta / J0) / (rho/2 (r omega0)^2 F0)``,
+    for :class:`Propeller`'s `C_max` (jnp: differentiable in every argument).
+    """
+    _, beta = efficiency_constants(propeller.n)
+    gamma0 = propeller.eta_c * beta / propeller.J0
+    return (power / omega) * gamma0 / (0.5 * density * (propeller.radius * omega) ** 2
+                                       * propeller.F0)
