@@ -3,8 +3,8 @@
 The public API is re-exported here from private modules (layout: README, "Layout"):
 
 - ``_physics``: the parameters, the state and the one physics kernel (rotations,
-  atmosphere, mass, rigid body, surfaces, propellers, engines, governor, propulsion,
-  derivative);
+  atmosphere, mass, rigid body, surfaces, propellers, engines, governor, jets, thrusters,
+  propulsion, YASim's propeller procedures, derivative);
 - ``_rollout``: the integrator, the rollout loop, health checks, batches and devices;
 - ``_analysis``: trim, linearisation and modes, stall sweeps, oscillation fits;
 - ``_identification``: parameter selection, fits, checkpoints, manoeuvres, twins;
@@ -70,10 +70,14 @@ from ._physics.derivative import Loads as Loads
 from ._physics.derivative import aircraft_loads as aircraft_loads
 from ._physics.derivative import state_derivative as state_derivative
 from ._physics.engine import PistonEngine as PistonEngine
+from ._physics.engine import YasimElectricEngine as YasimElectricEngine
+from ._physics.engine import YasimPistonEngine as YasimPistonEngine
+from ._physics.engine import YasimTurbineEngine as YasimTurbineEngine
 from ._physics.engine import engine_power_available as engine_power_available
 from ._physics.engine import engine_torque as engine_torque
 from ._physics.governor import effective_J0 as effective_J0
 from ._physics.governor import pitch_rate as pitch_rate
+from ._physics.jet import Jet as Jet
 from ._physics.mass import MassProperties as MassProperties
 from ._physics.mass import mass_properties as mass_properties
 from ._physics.propeller import Propeller as Propeller
@@ -90,6 +94,7 @@ from ._physics.surface import deflected_axes as deflected_axes
 from ._physics.surface import stall_factor as stall_factor
 from ._physics.surface import surface_force as surface_force
 from ._physics.surface import surface_loads as surface_loads
+from ._physics.thruster import Thruster as Thruster
 from ._rollout.batch import polar_batch as polar_batch
 from ._rollout.batch import simulate_batch as simulate_batch
 from ._rollout.devices import configure_cpu_devices as configure_cpu_devices

@@ -102,10 +102,10 @@ def _unpack(aircraft: Aircraft, z, airspeed, altitude, climb_angle, heading, ome
                                  -altitude]),
                   v_w=v_w, q_wb=q_wb, omega_b=jnp.zeros(3, v_w.dtype), prop_omega=prop_omega,
                   prop_pitch=prop_pitch)
-    controls = Controls(throttle=throttle, elevator=elevator, aileron=aileron, rudder=rudder,
-                        flaps=base_controls.flaps,
-                        prop_speed_target=base_controls.prop_speed_target,
-                        prop_feather=base_controls.prop_feather)
+    controls = Controls(**{**{k: getattr(base_controls, k)
+                              for k in base_controls.__dataclass_fields__},
+                           "throttle": throttle, "elevator": elevator, "aileron": aileron,
+                           "rudder": rudder})
     return state, controls, alpha, beta, climb_angle
 
 

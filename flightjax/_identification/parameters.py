@@ -38,6 +38,16 @@ _PROPELLER = {"J0": "log", "F0": "log", "eta_c": "logit", "radius": "log",
               "inertia": "log", "governor_gain": "log"}
 _ENGINE = {"power_sl": "log", "omega_stall": "log", "idle_fraction": "offset",
            "friction": "offset"}
+# by engine class (docs/model.md, section 4.7): YASim's engines' coefficients
+_ENGINES = {
+    "PistonEngine": _ENGINE,
+    "YasimPistonEngine": {"power": "log", "omega_rated": "log", "min_throttle": "offset",
+                          "turbo_mul": "log", "wastegate_mp": "log", "rho_rated": "log"},
+    "YasimTurbineEngine": {"power": "log", "omega_rated": "log", "density_rated": "log",
+                           "flat_rating": "log", "n2_low_idle": "offset",
+                           "n2_high_idle": "offset", "n2_max": "offset"},
+    "YasimElectricEngine": {"voltage": "log", "kv": "log", "resistance": "log"},
+}
 
 
 @dataclass(frozen=True)
@@ -79,7 +89,8 @@ def _entries(aircraft: Aircraft):
         add("", ("propellers",), aircraft.propellers, aircraft.propeller_names, _PROPELLER)
     if aircraft.engines is not None:
         add("", ("engines",), aircraft.engines,
-            [f"{n}.engine" for n in aircraft.propeller_names], _ENGINE)
+            [f"{n}.engine" for n in aircraft.propeller_names],
+            _ENGINES[type(aircraft.engines).__name__])
     for i, name in enumerate(aircraft.mass_names):
         out.append((f"{name}.mass", ("masses",), (i,), "log"))
         for k in range(3):

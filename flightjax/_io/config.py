@@ -391,6 +391,33 @@ def _leaf(x) -> Any:
     return a.tolist() if a.ndim else float(a)
 
 
+def _require_config_expressible(aircraft: Aircraft) -> None:
+    """The config format holds flightjax's own propellers and piston engines; YASim's
+    variants (its propeller law, gears, manual pitch, contra pairs, its engines, jets and
+    thrusters) have no keys (yet): say so instead of writing a file that loads differently."""
+    what = []
+    if aircraft.jets is not None:
+        what.append("jets")
+    if aircraft.thrusters is not None:
+        what.append("thrusters")
+    if aircraft.engines is not None and type(aircraft.engines) is not PistonEngine:
+        what.append(f"{type(aircraft.engines).__name__} engines")
+    p = aircraft.propellers
+    if p is not None:
+        if p.law != "note":
+            what.append(f"the propeller law {p.law!r}")
+        for field, neutral in (("gear_ratio", 1.0), ("manual_pitch", 0.0)):
+            if np.any(np.asarray(getattr(p, field)) != neutral):
+                what.append(f"propeller {field}")
+        if np.any(np.isfinite(np.asarray(p.C_max))):
+            what.append("a take-off thrust cap")
+        if np.any(np.asarray(p.spin) == 0):
+            what.append("contra-rotating propellers (spin 0)")
+    if what:
+        raise InputError("aircraft: a flightjax config cannot express " + ", ".join(what)
+                         + " (YASim's elements; keep the aircraft's .xml file)")
+
+
 def format_aircraft(aircraft: Aircraft | AircraftConfig, name: str = "aircraft",
                    cruise_speed: float | None = None,
                    cruise_altitude: float | None = None) -> str:
@@ -405,6 +432,7 @@ def format_aircraft(aircraft: Aircraft | AircraftConfig, name: str = "aircraft",
         aircraft = aircraft.aircraft
     if any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(aircraft)):
         raise InputError("aircraft: cannot save a traced aircraft (call outside jit)")
+    _require_config_expressible(aircraft)
     lines = ["# Written by flightjax.save_aircraft: raw surfaces and propeller coefficients.",
              "", "[aircraft]", f"name = {_toml_value(name)}"]
     for key in ("reference_area", "reference_chord", "reference_span"):

@@ -1,5 +1,5 @@
-"""The parameter pytree of one aircraft: point masses, surfaces, propellers and engines
-(docs/model.md, sections 2-4)."""
+"""The parameter pytree of one aircraft: point masses, surfaces, propellers and engines,
+jets and thrusters (docs/model.md, sections 2-4)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._validation import InputError, as_array, is_concrete, require_positive
+from .engine import ENGINE_CLASSES
+from .jet import Jet
 from .mass import MassProperties, _mass_properties
+from .thruster import Thruster
 
 __all__ = ["Aircraft"]
 
@@ -35,10 +38,15 @@ class Aircraft(eqx.Module):
       ``(n_surfaces,)`` axis), or None.
     - `propellers`: a stacked :class:`flightjax.Propeller` (leading ``(n_propellers,)``
       axis), or None.
-    - `engines`: a stacked :class:`flightjax.PistonEngine`, one per propeller, or None.
+    - `engines`: a stack of one engine class (:class:`flightjax.PistonEngine`, or YASim's
+      :class:`flightjax.YasimPistonEngine`, :class:`flightjax.YasimTurbineEngine`,
+      :class:`flightjax.YasimElectricEngine`), one per propeller, or None.
+    - `jets`: a stacked :class:`flightjax.Jet` (leading ``(n_jets,)`` axis), or None.
+    - `thrusters`: a stacked :class:`flightjax.Thruster`, or None.
     - `reference_area` (m^2), `reference_chord` (m), `reference_span` (m): the reference
       geometry for aerodynamic coefficients (CL, CD, Cm).
-    - `mass_names`, `surface_names`, `propeller_names`: static tuples of names.
+    - `mass_names`, `surface_names`, `propeller_names`, `jet_names`, `thruster_names`:
+      static tuples of names.
 
     The mass properties (CG, inertia and its inverse) are derived from `masses` by
     :meth:`mass_properties`; :func:`flightjax.simulate` computes them once per rollout, so
@@ -56,6 +64,10 @@ class Aircraft(eqx.Module):
     mass_names: tuple[str, ...] = eqx.field(static=True, default=())
     surface_names: tuple[str, ...] = eqx.field(static=True, default=())
     propeller_names: tuple[str, ...] = eqx.field(static=True, default=())
+    jets: Any = None
+    thrusters: Any = None
+    jet_names: tuple[str, ...] = eqx.field(static=True, default=())
+    thruster_names: tuple[str, ...] = eqx.field(static=True, default=())
 
     @classmethod
     def from_masses(cls, masses, positions_b, *, names=None, **kwargs) -> Aircraft:
@@ -101,10 +113,20 @@ class Aircraft(eqx.Module):
                     "or a point; add masses off that line"
                 )
         for field, names in (("surfaces", self.surface_names),
-                             ("propellers", self.propeller_names)):
+                             ("propellers", self.propeller_names),
+                             ("jets", self.jet_names), ("thrusters", self.thruster_names)):
             n = _n_leading(getattr(self, field))
             if names and len(names) != n:
                 raise InputError(f"{field}: {n} entries but {len(names)} names")
+        for field, cls in (("jets", Jet), ("thrusters", Thruster)):
+            value = getattr(self, field)
+            if value is not None and not isinstance(value, cls):
+                raise InputError(f"{field}: expected a stacked {cls.__name__} "
+                                 f"({cls.__name__}.stack), got {type(value).__name__}")
+        if self.engines is not None and not isinstance(self.engines, ENGINE_CLASSES):
+            raise InputError(
+                "engines: all propellers of an aircraft use one engine class, stacked "
+                f"(stack_engines); got {type(self.engines).__name__}")
         if _n_leading(self.engines) not in (0, self.n_propellers):
             raise InputError(
                 f"engines: need one engine per propeller ({self.n_propellers}), "
@@ -126,6 +148,16 @@ class Aircraft(eqx.Module):
     def n_propellers(self) -> int:
         """Number of propellers (the stack's leading axis; 0 without)."""
         return _n_leading(self.propellers)
+
+    @property
+    def n_jets(self) -> int:
+        """Number of jets (the stack's leading axis; 0 without)."""
+        return _n_leading(self.jets)
+
+    @property
+    def n_thrusters(self) -> int:
+        """Number of thrusters (the stack's leading axis; 0 without)."""
+        return _n_leading(self.thrusters)
 
     def mass_properties(self) -> MassProperties:
         """Total mass, CG, inertia about the CG and its inverse (body axes); see

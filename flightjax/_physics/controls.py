@@ -16,6 +16,10 @@ __all__ = ["Controls", "SURFACE_CHANNELS"]
 SURFACE_CHANNELS = ("elevator", "aileron", "rudder", "flaps")
 
 
+def _optional_array(x):
+    return None if x is None else jnp.asarray(x)
+
+
 class Controls(eqx.Module):
     """Control inputs. Each field is a scalar (constant over a rollout) or has a leading
     time axis of length ``n_steps`` (held constant within each step) when passed to
@@ -30,6 +34,19 @@ class Controls(eqx.Module):
     - `prop_speed_target`: rad/s, the constant-speed governor's target; <= 0 means "use
       each propeller's configured target".
     - `prop_feather`: 0 (normal) .. 1 (feathered) for variable-pitch propellers.
+
+    The controls of YASim's engines, manual-pitch propellers and jets (docs/model.md,
+    sections 4.6-4.8); flightjax's own engines ignore them. Each is None (the default: the
+    value in brackets, YASim's where a control is not mapped; None fields are no pytree
+    leaves) or an array like the fields above:
+
+    - `mixture`: 0 .. 1 [1, as yasim-proptest; YASim leaves an unmapped mixture 0].
+    - `condition`: a turbine's condition lever [1].
+    - `boost`, `wastegate`: a piston engine's boost and wastegate controls [1].
+    - `magnetos`: 0 .. 3 [3]; `starter`: != 0 cranks [0].
+    - `pitch_command`: 0 .. 1, a manual-pitch propeller's pitch [0].
+    - `reheat`: 0 .. 1; `thrust_vector`: 0 .. 1 of a jet's vectoring angle;
+      `reverse_thrust`: != 0 deploys a jet's reverser [0].
     """
 
     #: The surface control channels, in the order of ``Surface.control_gain``.
@@ -42,6 +59,28 @@ class Controls(eqx.Module):
     flaps: jnp.ndarray = eqx.field(converter=jnp.asarray, default=0.0)
     prop_speed_target: jnp.ndarray = eqx.field(converter=jnp.asarray, default=0.0)
     prop_feather: jnp.ndarray = eqx.field(converter=jnp.asarray, default=0.0)
+    mixture: jnp.ndarray | None = eqx.field(converter=_optional_array, default=None)
+    condition: jnp.ndarray | None = eqx.field(converter=_optional_array, default=None)
+    boost: jnp.ndarray | None = eqx.field(converter=_optional_array, default=None)
+    wastegate: jnp.ndarray | None = eqx.field(converter=_optional_array, default=None)
+    magnetos: jnp.ndarray | None = eqx.field(converter=_optional_array, default=None)
+    starter: jnp.ndarray | None = eqx.field(converter=_optional_array, default=None)
+    pitch_command: jnp.ndarray | None = eqx.field(converter=_optional_array, default=None)
+    reheat: jnp.ndarray | None = eqx.field(converter=_optional_array, default=None)
+    thrust_vector: jnp.ndarray | None = eqx.field(converter=_optional_array, default=None)
+    reverse_thrust: jnp.ndarray | None = eqx.field(converter=_optional_array, default=None)
+
+    #: The propulsion controls in the kernel's order (docs/model.md, section 9).
+    PROPULSION_FIELDS: ClassVar[tuple[str, ...]] = (
+        "throttle", "prop_speed_target", "prop_feather", "mixture", "condition", "boost",
+        "wastegate", "magnetos", "starter", "pitch_command", "reheat", "thrust_vector",
+        "reverse_thrust")
+
+    def propulsion_inputs(self) -> tuple:
+        """The propulsion controls, in :attr:`PROPULSION_FIELDS` order: what the kernel's
+        ``loads`` takes (throttle, speed target, feather, then the fields of
+        :class:`flightjax._physics.propulsion.ExtraControls`; None: the default)."""
+        return tuple(getattr(self, f) for f in self.PROPULSION_FIELDS)
 
     def surface_inputs(self):
         """``(..., 4)`` inputs in the order of :data:`SURFACE_CHANNELS`."""
@@ -53,6 +92,9 @@ class Controls(eqx.Module):
         fields = {}
         for f in dataclasses.fields(self):
             name, value = f.name, getattr(self, f.name)
+            if value is None:
+                fields[name] = None
+                continue
             ndim = jnp.ndim(value)
             shape = () if ndim == 0 else (n_steps,) if n_steps is not None else (None,)
             fields[name] = as_array(f"controls.{name}", value, shape)
@@ -61,6 +103,6 @@ class Controls(eqx.Module):
     def at(self, k) -> Controls:
         """The controls of step `k` of a time series (scalars pass through)."""
         return Controls(**{
-            f.name: (v if jnp.ndim(v := getattr(self, f.name)) == 0 else v[k])
+            f.name: (v if (v := getattr(self, f.name)) is None or jnp.ndim(v) == 0 else v[k])
             for f in dataclasses.fields(self)
         })

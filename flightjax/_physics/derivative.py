@@ -25,12 +25,18 @@ import jax
 import jax.numpy as jnp
 
 from .aircraft import Aircraft
-from .atmosphere import G0, density
+from .atmosphere import G0, density, isa
 from .controls import Controls
 from .layout import keep, to_kernel
 from .linalg import matvec, transpose
 from .mass import MassProperties
-from .propulsion import PropulsionCoefficients, prepare_propulsion, propulsion_kernel
+from .propulsion import (
+    ExtraControls,
+    PropulsionCoefficients,
+    prepare_propulsion,
+    propulsion_kernel,
+    propulsion_needs_air,
+)
 from .rigid_body import angular_acceleration
 from .rotations import quat_derivative, quat_normalize, quat_to_matrix
 from .state import State
@@ -117,9 +123,11 @@ def prepare(aircraft: Aircraft, n_lanes: int = 0, batched: bool = False, one=Non
     cg = k(mp.cg_b, 1)
     surfaces = (None if aircraft.surfaces is None
                 else prepare_surfaces(aircraft.surfaces, cg, n_lanes, batched))
-    propulsion = (None if aircraft.propellers is None
+    propulsion = (None if (aircraft.propellers is None and aircraft.jets is None
+                           and aircraft.thrusters is None)
                   else prepare_propulsion(aircraft.propellers, aircraft.engines, cg, n_lanes,
-                                          batched))
+                                          batched, jets=aircraft.jets,
+                                          thrusters=aircraft.thrusters))
     return Prepared(k(mp.mass), cg, k(mp.inertia_b, 2), k(mp.inertia_inv_b, 2), surfaces,
                     propulsion, one)
 
@@ -144,19 +152,30 @@ def loads(prep: Prepared, y: State, controls, wind_w, fr: SurfaceFrames | None) 
     - `prep`: :func:`prepare` of the aircraft.
     - `y`: a :class:`State` in the kernel layout: `p_w`, `v_w`, `omega_b` ``(3, *L)``,
       `q_wb` ``(4, *L)``, `prop_omega`, `prop_pitch` ``(n_p, *L)``.
-    - `controls`: ``(throttle, prop_speed_target, prop_feather)``, each broadcastable to
-      ``L`` (or ``(n_p, *L)``).
+    - `controls`: ``(throttle, prop_speed_target, prop_feather, *extra)``, each
+      broadcastable to ``L`` (or per element ``(n_all, *L)``: propellers, jets,
+      thrusters); `extra` are the fields of
+      :class:`flightjax._physics.propulsion.ExtraControls` in order (any trailing ones
+      omitted take their defaults).
     - `wind_w`: ``(3, *L)`` (or broadcastable) m/s, world axes.
     - `fr`: :func:`frames` of this step's control inputs.
 
-    **Returns:** :class:`Loads` in the kernel layout. The air data ``(v_air, rho)`` are
+    **Returns:** :class:`Loads` in the kernel layout. The air data ``(v_air, rho)`` (and
+    the pressure and temperature, where YASim's engines or jets need them) are
     materialised once (:func:`flightjax._physics.layout.keep`).
     """
     one = prep.one
     R = quat_to_matrix(y.q_wb)
     dv = tuple(wind_w[i] - y.v_w[i] for i in range(3))
     v_air = matvec(transpose(R), dv)  # air velocity relative to the CG, body axes
-    air = keep(jnp.stack([*v_air, density(-y.p_w[2])]), one)
+    need_air = prep.propulsion is not None and propulsion_needs_air(prep.propulsion)
+    pressure = temperature = None
+    if need_air:
+        atm = isa(-y.p_w[2])
+        air = keep(jnp.stack([*v_air, atm.density, atm.pressure, atm.temperature]), one)
+        pressure, temperature = air[4], air[5]
+    else:
+        air = keep(jnp.stack([*v_air, density(-y.p_w[2])]), one)
     v_air, rho = (air[0], air[1], air[2]), air[3]
     omega = (y.omega_b[0], y.omega_b[1], y.omega_b[2])
     zero = jnp.zeros_like(rho)
@@ -166,13 +185,15 @@ def loads(prep: Prepared, y: State, controls, wind_w, fr: SurfaceFrames | None) 
     omega_dot = jnp.zeros(y.prop_omega.shape, rho.dtype)
     pitch_dot = omega_dot
     if prep.propulsion is not None:
-        throttle, target, feather = controls
+        throttle, target, feather, *extra = controls
         pl = propulsion_kernel(prep.propulsion, y.prop_omega, y.prop_pitch, v_air, omega,
-                               rho, throttle, target, feather, one)
+                               rho, throttle, target, feather, one, pressure=pressure,
+                               temperature=temperature, extra=ExtraControls(*extra))
         F = tuple(F[i] + pl.force_b[i] for i in range(3))
         tau = tuple(tau[i] + pl.torque_b[i] for i in range(3))
         h = pl.h_b
-        omega_dot, pitch_dot = pl.prop_omega_dot, pl.prop_pitch_dot
+        if prep.propulsion.propellers is not None:
+            omega_dot, pitch_dot = pl.prop_omega_dot, pl.prop_pitch_dot
     return Loads(F, tau, h, omega_dot, pitch_dot, rho)
 
 
@@ -241,7 +262,7 @@ def from_lanes(traj: State, n_lanes: int) -> State:
 
 
 def _inputs(controls: Controls):
-    return (controls.throttle, controls.prop_speed_target, controls.prop_feather)
+    return controls.propulsion_inputs()
 
 
 def aircraft_loads(aircraft: Aircraft, mp: MassProperties, state: State, controls: Controls,

@@ -39,6 +39,7 @@ from jax.sharding import PartitionSpec as P
 from .._physics import derivative as dk
 from .._physics.aircraft import Aircraft
 from .._physics.controls import Controls
+from .._physics.propulsion import ExtraControls
 from .._physics.state import State
 from .._validation import InputError, as_array, is_concrete, require_unit_quaternion
 from .devices import MIN_AIRCRAFT_PER_DEVICE, batch_mesh
@@ -85,6 +86,8 @@ def _controls_2d(controls: Controls | None, B: int, n_steps: int, dtype):
     out = []
     for name in _CONTROL_FIELDS:
         x = getattr(controls, name)
+        if x is None:  # one of YASim's controls, left at its default
+            x = getattr(ExtraControls(), name)
         shape = jnp.shape(x)
         if len(shape) == 0:
             x2 = jnp.reshape(jnp.asarray(x, dtype), (1, 1))

@@ -4,10 +4,11 @@ One loop serves every rollout of flightjax: :func:`flightjax.simulate` (one airc
 shape ``()``), :func:`flightjax.simulate_batch` (each chunk of a batch, ``(B,)``),
 :func:`flightjax.simulate_with_status` (with the health status), and the fits' segments.
 
-Inputs are in the kernel layout (:mod:`flightjax._physics.layout`); the controls are seven
-arrays ``(b, t)`` (throttle, elevator, aileron, rudder, flaps, prop_speed_target,
-prop_feather) and the wind ``(b, t, 3)``, with ``b`` 1 (shared by the lanes) or the lane
-count and ``t`` 1 (constant) or ``n_steps`` (one value per step, held over the step).
+Inputs are in the kernel layout (:mod:`flightjax._physics.layout`); the controls are the
+arrays ``(b, t)`` of :data:`CONTROL_FIELDS` (throttle, elevator, aileron, rudder, flaps,
+prop_speed_target, prop_feather, then the controls of YASim's engines and jets) and the
+wind ``(b, t, 3)``, with ``b`` 1 (shared by the lanes) or the lane count and ``t`` 1
+(constant) or ``n_steps`` (one value per step, held over the step).
 """
 
 from __future__ import annotations
@@ -22,11 +23,15 @@ from .._physics.state import State
 from .health import Envelope, SimStatus, masked
 from .integrator import rk4_step, rk4_step_looped
 
-__all__ = ["rollout", "CONTROL_FIELDS"]
+__all__ = ["rollout", "CONTROL_FIELDS", "N_BASE_CONTROLS"]
 
 #: The order of the control arrays of :func:`rollout`.
 CONTROL_FIELDS = ("throttle", "elevator", "aileron", "rudder", "flaps", "prop_speed_target",
-                  "prop_feather")
+                  "prop_feather", "mixture", "condition", "boost", "wastegate", "magnetos",
+                  "starter", "pitch_command", "reheat", "thrust_vector", "reverse_thrust")
+#: The first seven are always arrays; the rest (YASim's engine and jet controls) may be None:
+#: their defaults (:class:`flightjax.Controls`).
+N_BASE_CONTROLS = 7
 
 
 def _finite_lanes(tree, n_lanes: int):
@@ -54,7 +59,8 @@ def rollout(prep: dk.Prepared, y0: State, dt, ctrl, wind, *, n_lanes: int, n_ste
       set, materialises the stage values).
     - `y0`: the initial state in the kernel layout (leaves ``(k, *L)``).
     - `dt`: () s.
-    - `ctrl`: 7 arrays ``(b, t)`` (:data:`CONTROL_FIELDS`); `wind`: ``(b, t, 3)`` m/s.
+    - `ctrl`: one array ``(b, t)`` per :data:`CONTROL_FIELDS` (those after the first
+      :data:`N_BASE_CONTROLS` may be None: their defaults); `wind`: ``(b, t, 3)`` m/s.
     - `n_lanes`: 0 (one aircraft) or 1; `n_steps`, `save_every`: static; the trajectory
       holds every `save_every`-th state.
     - `checkpoint_every`: None, or rematerialise the reverse pass in segments of this many
@@ -87,7 +93,8 @@ def rollout(prep: dk.Prepared, y0: State, dt, ctrl, wind, *, n_lanes: int, n_ste
         one = prep.one
         # this step's controls and wind, materialised: a dynamic slice fused into the
         # kernel's loops would keep them from being vectorised
-        c = [at(x, k) if x.shape[1] == 1 else keep(at(x, k), one) for x in ctrl]
+        c = [None if x is None else at(x, k) if x.shape[1] == 1 else keep(at(x, k), one)
+             for x in ctrl]
         if surf_series:
             fr = dk.frames(prep, jnp.stack(c[1:5]))
         else:
@@ -96,7 +103,7 @@ def rollout(prep: dk.Prepared, y0: State, dt, ctrl, wind, *, n_lanes: int, n_ste
         w = wind_at(wind, k) if wind.shape[1] == 1 else keep(wind_at(wind, k), one)
 
         def f(y):
-            return dk.derivative(prep, y, (c[0], c[5], c[6]), w, fr)
+            return dk.derivative(prep, y, (c[0], c[5], c[6], *c[7:]), w, fr)
 
         if not n_lanes:
             # one aircraft (its surfaces are the only lanes): the unrolled stages ran

@@ -24,7 +24,8 @@ __all__ = ["simulate", "simulate_step", "simulate_with_status", "simulate_checke
 def rollout_inputs(aircraft: Aircraft, state0: State, dt, n_steps: int,
                    controls: Controls | None, wind_w):
     """Validate the inputs of a one-aircraft rollout and bring them to the loop's form:
-    ``(dt, ctrl, wind)`` with `ctrl` seven ``(1, t)`` arrays and `wind` ``(1, t, 3)``.
+    ``(dt, ctrl, wind)`` with `ctrl` one ``(1, t)`` array per control field and `wind`
+    ``(1, t, 3)``.
 
     Raises :class:`flightjax.InputError` naming the field (concrete values only).
     """
@@ -41,8 +42,8 @@ def rollout_inputs(aircraft: Aircraft, state0: State, dt, n_steps: int,
     controls = Controls() if controls is None else controls
     controls = controls.validated(n_steps)
     dtype = state0.v_w.dtype
-    ctrl = tuple(jnp.reshape(jnp.asarray(getattr(controls, f), dtype), (1, -1))
-                 for f in CONTROL_FIELDS)
+    ctrl = tuple(None if (x := getattr(controls, f)) is None
+                 else jnp.reshape(jnp.asarray(x, dtype), (1, -1)) for f in CONTROL_FIELDS)
     if wind_w is None:
         wind = jnp.zeros((1, 1, 3), dtype)
     else:
@@ -101,7 +102,7 @@ def simulate_step(aircraft: Aircraft, state: State, dt, controls: Controls | Non
     wind_w = jnp.zeros(3, state.v_w.dtype) if wind_w is None else jnp.asarray(wind_w)
     prep = dk.prepare(aircraft)
     fr = dk.frames(prep, controls.surface_inputs())
-    inputs = (controls.throttle, controls.prop_speed_target, controls.prop_feather)
+    inputs = controls.propulsion_inputs()
     return dk.renormalize(rk4_step(lambda y: dk.derivative(prep, y, inputs, wind_w, fr),
                                    state, dt))
 
