@@ -106,3 +106,173 @@ def test_density_lapse_zero_is_an_electric_motor():
 
     with pytest.raises(fj.InputError, match=r"engine.density_lapse: must be in \[0.0, 1.0\]"):
         PistonEngine(1000.0, density_lapse=2.0)
+
+
+# --------------------------------------------------------------------------------------
+# YASim's engines (docs/model.md, section 4.7).
+
+from flightjax._physics.atmosphere import Air, yasim_atmosphere  # noqa: E402
+from flightjax._physics.engine import (  # noqa: E402
+    EngineControls,
+    YasimElectricEngine,
+    YasimPistonEngine,
+    YasimTurbineEngine,
+    shaft_torque,
+    yasim_charge_step,
+    yasim_n2_step,
+    yasim_piston_torque,
+    yasim_turbine_torque,
+)
+
+HP, RPM, INHG = 745.7, np.pi / 30.0, 3386.389
+
+
+def _air(alt):
+    a = yasim_atmosphere(alt)
+    return Air(a.density, a.pressure, a.temperature)
+
+
+YASIM_PISTONS = {
+    "plain": lambda: YasimPistonEngine(200 * HP, 2700 * RPM),
+    "turbo": lambda: YasimPistonEngine(300 * HP, 2600 * RPM, turbo_mul=1.8,
+                                       wastegate_mp=38 * INHG, turbo_lag=3.0),
+    "super": lambda: YasimPistonEngine(880 * HP, 3000 * RPM, turbo_mul=3.15,
+                                       wastegate_mp=55.3715 * INHG, supercharger=True,
+                                       min_throttle=0.2),
+}
+# (throttle, mixture, boost, wastegate, magnetos, starter, omega rad/s, altitude m)
+PISTON_CASES = [(1.0, 1.0, 1.0, 1.0, 3, 0, 280.0, 0.0),
+                (0.5, 1.0, 1.0, 1.0, 3, 0, 230.0, 3000.0),
+                (1.0, 0.6, 1.0, 1.0, 3, 0, 250.0, 1000.0),
+                (0.3, 0.4, 0.7, 0.8, 2, 0, 150.0, 6000.0),
+                (0.0, 1.0, 1.0, 1.0, 3, 1, 5.0, 0.0),
+                (0.8, 1.0, 0.5, 1.0, 0, 1, 100.0, 2000.0)]
+# prototype (YASim 2020.3's piston engine, checked against the tools): per case the settled
+# torque (N m), the torque with charge 1.3 and the charge after a 0.1 s step from 1.3
+PISTON_REF = {
+    "plain": [(526.6426293282608, 661.4224407883571, 1.2690582959641257),
+              (238.6170160647724, 291.0440707993377, 1.2690582959641257),
+              (468.96801381364673, 495.7722718508124, 1.2690582959641257),
+              (84.90817432862363, 110.57560748901287, 1.2690582959641257),
+              (36.92323944201709, 36.92323944201709, 1.2690582959641257),
+              (36.92323944201709, 36.92323944201709, 1.2690582959641257)],
+    "turbo": [(821.6435150558747, 821.6435150558747, 1.3365653511314872),
+              (467.3600307357155, 380.79002685061846, 1.3291230134633714),
+              (760.9130487180415, 740.9737912484197, 1.332291044657457),
+              (141.39905974397334, 136.4750827989228, 1.30328027100279),
+              (57.515046053911234, 57.515046053911234, 1.2788110177761978),
+              (57.515046053911234, 57.515046053911234, 1.2815940666800032)],
+    "super": [(2052.461184950432, 2052.461184950432, 2.9822639317513095),
+              (1301.5454765169409, 1301.5454765169409, 2.702952198604713),
+              (1893.4940112636873, 1893.4940112636873, 2.8202434176231352),
+              (372.7749605622861, 372.7749605622861, 1.8123474989863506),
+              (146.21602819038762, 146.21602819038762, 1.0219125063485672),
+              (146.21602819038762, 146.21602819038762, 1.384261500829674)],
+}
+
+
+@pytest.mark.parametrize("name", sorted(YASIM_PISTONS))
+def test_yasim_piston_matches_the_prototype(name):
+    e = YASIM_PISTONS[name]()
+    for (thr, mix, boost, gate, mag, start, w, alt), ref in zip(PISTON_CASES, PISTON_REF[name],
+                                                                strict=True):
+        c = EngineControls(thr, mix, 1.0, boost, gate, float(mag), float(start))
+        air = _air(alt)
+        got = (shaft_torque(e, c, w, air), yasim_piston_torque(e, c, w, air, charge=1.3),
+               yasim_charge_step(e, c, w, 1.3, 0.1))
+        np.testing.assert_allclose(got, ref, rtol=1e-12)
+
+
+# prototype: turbines (b1900d's and a synthetic one, rated at 0 and 8000 ft), per
+# (throttle, condition, omega, altitude) the settled torque, N2 after 0.1 s from 80 % and
+# the torque at that N2
+TURBINES = {
+    "b1900d": (lambda: YasimTurbineEngine(1279 * HP, 1700 * RPM, 1250 * HP, altitude_rated=0.0,
+                                          n2_low_idle=45.0, n2_high_idle=65.0, n2_max=104.0),
+               [(5236.6573033707855, 82.38417734631162, 2388.3568792639217),
+                (1990.4803984481314, 80.46412556053812, 1578.5148106354795),
+                (5358.086059278245, 82.47533632286995, 3004.3921739908305),
+                (-3709.653707497823, 71.74887892376681, 2205.0906193547094),
+                (0.0, 78.45291479820628, 1848.2532112032582)]),
+    "synthetic": (lambda: YasimTurbineEngine(600 * HP, 2000 * RPM, 500 * HP,
+                                             altitude_rated=8000 * 0.3048, n2_low_idle=52.0,
+                                             n2_high_idle=68.0, n2_max=101.0),
+                  [(2094.6629213483143, 81.38714768068287, 1101.859787827663),
+                   (1009.0215455065751, 80.46412556053812, 762.2164385746777),
+                   (2663.214285714286, 82.08351973435641, 1462.9741631443974),
+                   (-2616.5116129791318, 71.74887892376681, 993.7148278337436),
+                   (0.0, 78.76233183856502, 885.818320603396)]),
+}
+TURBINE_CASES = [(1.0, 1.0, 178.0, 0.0), (0.5, 1.0, 150.0, 3000.0), (1.0, 0.5, 140.0, 0.0),
+                 (0.7, 0.0, 160.0, 1000.0), (0.0, 1.0, 170.0, 0.0)]
+
+
+@pytest.mark.parametrize("name", sorted(TURBINES))
+def test_yasim_turbine_matches_the_prototype(name):
+    make, refs = TURBINES[name]
+    e = make()
+    for (thr, cond, w, alt), ref in zip(TURBINE_CASES, refs, strict=True):
+        c, air = EngineControls(thr, condition=cond), _air(alt)
+        n2 = yasim_n2_step(e, c, w, air, 80.0, 0.1)
+        got = (shaft_torque(e, c, w, air), n2, yasim_turbine_torque(e, c, w, air, n2=n2))
+        np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12)
+
+
+def test_yasim_electric_matches_the_prototype():
+    e = YasimElectricEngine(100.0, 28 * RPM, 0.05)
+    for (thr, w), ref in zip([(1.0, 200.0), (0.5, 100.0), (0.04, 50.0), (0.8, 400.0)],
+                             [216.84228019942898, 90.47133448784662, 0.0, -392.0064977470651],
+                             strict=True):
+        np.testing.assert_allclose(shaft_torque(e, EngineControls(thr), w, None), ref,
+                                   rtol=1e-13)
+
+
+def test_yasim_piston_rules():
+    e = YASIM_PISTONS["plain"]()
+    air = _air(0.0)
+    full = EngineControls(1.0, 1.0)
+    unit = float(e.power / e.omega_rated)
+    # rated: full power at the rated speed, sea level, full rich (times YASim's manifold
+    # density at sea level, 101325 / (287.1 * 288.11), over its rated 1.225)
+    np.testing.assert_allclose(shaft_torque(e, full, e.omega_rated, air),
+                               unit * 101325.0 / (287.1 * 288.11) / 1.225, rtol=1e-12)
+    # below 60 rpm it does not run: the friction, plus the starter when cranking
+    w = 6.0
+    friction = 0.08 * unit
+    np.testing.assert_allclose(shaft_torque(e, full, w, air), -friction, rtol=1e-12)
+    np.testing.assert_allclose(shaft_torque(e, full._replace(starter=1.0), w, air),
+                               0.15 * unit - friction, rtol=1e-12)
+    assert float(shaft_torque(e, full._replace(magnetos=0.0), 200.0, air)) < 0  # off
+    np.testing.assert_allclose(shaft_torque(e, full._replace(mixture=0.0), 200.0, air),
+                               -0.08 * unit * min(1.0, 2 - 2 * 200.0 / float(e.omega_rated)),
+                               rtol=1e-12)  # no fuel, no power
+    assert float(shaft_torque(e, full, 0.0, air)) == 0.0  # at rest: nothing
+    # a negative throttle counts as closed (YASim: a NaN)
+    assert float(shaft_torque(e, full._replace(throttle=-0.5), 200.0, air)) == float(
+        shaft_torque(e, full._replace(throttle=0.0), 200.0, air))
+    # turbo-mul recomputes the rated manifold density (with the boost of load time, 1)
+    t = YASIM_PISTONS["turbo"]()
+    p_star = min(101325.0 * 1.8, 38 * INHG)
+    np.testing.assert_allclose(
+        t.rho_rated, p_star / (287.1 * 288.11 * (p_star / 101325.0) ** (2 / 7)), rtol=1e-14)
+
+
+@pytest.mark.parametrize("kind", ["piston", "turbo", "turbine", "electric"])
+def test_yasim_engines_check_grads(kind):
+    air = (1.0, 85000.0, 275.0)
+
+    def f(power, thr, mix, w, p, T):
+        c = EngineControls(thr, mix, 0.9, 0.9)
+        a = Air(air[0], p, T)
+        if kind == "piston":
+            return shaft_torque(YasimPistonEngine(power, 280.0), c, w, a)
+        if kind == "turbo":
+            return shaft_torque(YasimPistonEngine(power, 280.0, turbo_mul=2.0), c, w, a)
+        if kind == "turbine":
+            return shaft_torque(YasimTurbineEngine(power, 180.0, 0.9 * power,
+                                                   density_rated=1.0), c, w, a)
+        return shaft_torque(YasimElectricEngine(power / 1000.0, 2.9, 0.05), c, w, a)
+
+    for thr, mix in ((0.7, 1.0), (0.9, 0.55)):  # rich, and the mixture's middle branch
+        args = tuple(jnp.asarray(x) for x in (150e3, thr, mix, 230.0, air[1], air[2]))
+        check_grads(f, args, order=1, modes=("fwd", "rev"), eps=1e-6)

@@ -331,3 +331,155 @@ def test_constructor_traces_under_jit():
         return propeller_forces(p, v, 250.0, 1.0)[0]
 
     np.testing.assert_allclose(thrust(60.0), 0.85 * 120e3 / 60.0, rtol=1e-12)
+
+
+# --------------------------------------------------------------------------------------
+# YASim's law (docs/model.md, section 4.6, equations 4.11-4.13).
+
+
+def ref_yasim_forces(J, F0, eta_c, r, v, omega, rho, C_max=math.inf, n=4):
+    """Equations 4.11-4.13 written out literally, one scalar point (YASim's F / gamma)."""
+    lam_c = (n + 1.0) ** (-1.0 / n)
+    beta = 1.0 / (lam_c - lam_c ** (n + 1))
+    q = 0.5 * rho * (v * v + (r * omega) ** 2) * F0
+    lam = (max(v, 0.0) / max(omega, 0.001)) / J
+    if lam == 1.0:
+        lam = 0.9999
+    C = min((1.0 - lam) / (1.0 - lam_c), C_max)
+    thrust = q * C
+    if lam > 1.0:
+        tau1 = q * J / (n * eta_c * beta * (1.0 - lam_c))
+        return thrust, tau1 * (1.0 - (lam - 1.0) / 0.2)
+    return thrust, thrust / ((eta_c * beta / J) * (1.0 - lam**n))
+
+
+def yasim_fn(n=4):
+    base = Propeller(J0=1.0, F0=1.0, radius=1.0, inertia=1.0, law="yasim", n=n)
+
+    def f(J, F0, eta_c, r, C_max, v, omega, rho):
+        p = eqx.tree_at(lambda p: (p.J0, p.F0, p.eta_c, p.radius, p.C_max), base,
+                        (J, F0, eta_c, r, C_max))
+        return propeller_forces(p, v, omega, rho)
+
+    return f
+
+
+def test_yasim_law_matches_the_literal_equations():
+    rng = np.random.default_rng(7)
+    N = 2000
+    J = np.exp(rng.uniform(np.log(0.05), np.log(3.0), N))
+    F0 = np.exp(rng.uniform(np.log(0.01), np.log(2.0), N))
+    eta, r = rng.uniform(0.5, 1.0, N), rng.uniform(0.2, 1.5, N)
+    rho, omega = rng.uniform(0.3, 1.3, N), rng.uniform(10.0, 400.0, N)
+    lam = np.exp(rng.uniform(np.log(1e-3), np.log(3.0), N))
+    lam = np.where(np.abs(lam - 1) < 0.01, lam * 1.05, lam)
+    v = lam * omega * J
+    k = np.arange(N)
+    v = np.where(k % 11 == 0, -rng.uniform(0, 50, N), v)
+    omega = np.where(k % 17 == 0, 0.0, omega)  # below YASim's floor
+    omega = np.where(k % 19 == 0, -rng.uniform(0, 5, N), omega)  # backwards: V^2 keeps it
+    C_max = np.where(k % 3 == 0, rng.uniform(0.5, 2.5, N), np.inf)
+    one = k % 29 == 0  # lambda = 1 exactly (dyadic): YASim's 0.9999
+    omega, J, v = np.where(one, 256.0, omega), np.where(one, 0.375, J), np.where(one, 96.0, v)
+    T, Q = jax.jit(jax.vmap(yasim_fn()))(*map(jnp.asarray, (J, F0, eta, r, C_max, v, omega,
+                                                              rho)))
+    for i in range(N):
+        T_ref, Q_ref = ref_yasim_forces(J[i], F0[i], eta[i], r[i], v[i], omega[i], rho[i],
+                                        C_max[i])
+        s = 0.5 * rho[i] * (v[i] ** 2 + (r[i] * omega[i]) ** 2) * F0[i]
+        assert abs(T[i] - T_ref) <= 1e-11 * max(abs(T_ref), s), (i, T[i], T_ref)
+        assert abs(Q[i] - Q_ref) <= 1e-9 * max(abs(Q_ref), s * J[i]), (i, Q[i], Q_ref)
+
+
+# prototype (YASim 2020.3's law, checked against the tools): a propeller calibrated at
+# 60 m/s, 250 rad/s, density 1.0, 120 kW, radius 1 m (J_d = 0.35888370749309295 m,
+# F0 = 0.05143721633888049 m^2), with and without the take-off cap of 150 kW at 270 rad/s
+# (C_max = 1.0708634924782285): (v, omega, rho) -> (thrust N, torque N m) at J = J_d.
+YASIM_POINTS = [
+    ((0.0, 250.0, 1.225), (5944.22130900234, 1342.6946956805289),
+     (2108.616890209825, 476.29934461210183)),
+    ((-10.0, 200.0, 1.1), (3424.6478620746866, 773.5675170804),
+     (1214.8387399465194, 274.41063302321385)),
+    ((30.0, 250.0, 1.0), (3276.430122176143, 749.4559445513859),
+     (1746.1069170847727, 399.4073305498453)),
+    ((60.0, 250.0, 1.0), (1700.0, 480.00000000000006), None),
+    ((80.0, 200.0, 0.9), (-371.4493121269609, 78.20894684867001), None),
+    ((71.77674149861859, 200.0, 1.0), (0.35055397852509856, 197.989590214036), None),
+    ((110.0, 200.0, 1.0), (-2154.0736916509986, -379.7865324874382), None),
+    ((150.0, 100.0, 0.8), (-6418.423591944416, -1698.2687394319335), None),
+    ((40.0, 0.0, 1.0), (-13845262.64843047, -3909243.6152503393), None),
+    ((40.0, -3.0, 1.0), (-13923142.25082789, -3931233.1105861217), None),
+    ((5.0, 300.0, 1.2), (7997.810856311658, 1806.5727376237544),
+     (2975.2670386856153, 672.0634453361894)),
+]
+
+
+def test_yasim_law_matches_the_prototype():
+    from flightjax._physics.propeller import takeoff_thrust_cap
+
+    p = Propeller.from_cruise(60.0, 250.0, power_cruise=120e3, radius=1.0, density_cruise=1.0,
+                              inertia=1.0, law="yasim")
+    np.testing.assert_allclose([p.J0, p.F0], [0.35888370749309295, 0.05143721633888049],
+                               rtol=1e-15)
+    cap = takeoff_thrust_cap(p, 150e3, 270.0)
+    np.testing.assert_allclose(cap, 1.0708634924782285, rtol=1e-14)
+    capped = eqx.tree_at(lambda p: p.C_max, p, cap)
+    for (v, w, rho), free, limited in YASIM_POINTS:
+        np.testing.assert_allclose(propeller_forces(p, v, w, rho), free, rtol=1e-12)
+        np.testing.assert_allclose(propeller_forces(capped, v, w, rho), limited or free,
+                                   rtol=1e-12)
+    # the cap's definition: the static torque at the take-off speed is P0 / omega0
+    np.testing.assert_allclose(propeller_forces(capped, 0.0, 270.0, 1.225)[1], 150e3 / 270.0,
+                               rtol=1e-13)
+
+
+def test_yasim_law_at_lambda_one_and_the_windmill_point():
+    f = yasim_fn()
+    args = [jnp.asarray(x) for x in (0.375, 0.3, 0.85, 0.9, jnp.inf, 96.0, 256.0, 1.1)]
+    T, Q = f(*args)
+    lam_c, _ = efficiency_constants(4)
+    q = 0.5 * 1.1 * (96.0**2 + (0.9 * 256.0) ** 2) * 0.3
+    np.testing.assert_allclose(T, q * 1e-4 / (1 - lam_c), rtol=1e-9)  # YASim's 0.9999
+    for jac in (jax.jacrev, jax.jacfwd):
+        assert all(np.all(np.isfinite(np.asarray(g)))
+                   for g in jac(lambda *a: jnp.stack(f(*a)), argnums=tuple(range(8)))(*args))
+    # the torque is zero at lambda = 1.2 and continuous at lambda = 1
+    args[5] = jnp.asarray(1.2 * 0.375 * 256.0)
+    assert abs(float(f(*args)[1])) < 1e-9 * q
+    lo, hi = (f(*args[:5], jnp.asarray(0.375 * 256.0 * s), *args[6:])[1]
+              for s in (1 - 1e-9, 1 + 1e-9))
+    np.testing.assert_allclose(lo, hi, rtol=1e-7)
+
+
+@pytest.mark.parametrize("point", [
+    dict(v=60.0, omega=200.0, C_max=jnp.inf),   # normal
+    dict(v=5.0, omega=300.0, C_max=1.2),        # capped (take-off)
+    dict(v=100.0, omega=200.0, C_max=jnp.inf),  # windmilling, lambda in (1, 1.2)
+    dict(v=150.0, omega=100.0, C_max=2.0),      # beyond the windmill point
+    dict(v=-15.0, omega=200.0, C_max=jnp.inf),  # inflow from behind
+])
+def test_yasim_law_check_grads(point):
+    x = tuple(jnp.asarray(a) for a in (0.4, 0.3, 0.85, 0.9, point["C_max"], point["v"],
+                                       point["omega"], 1.1))
+    free = [i for i in range(8) if not (i == 4 and not np.isfinite(float(x[4])))]
+
+    def f(*y):
+        z = list(x)
+        for i, yi in zip(free, y, strict=True):
+            z[i] = yi
+        return jnp.stack(yasim_fn()(*z))
+
+    check_grads(f, tuple(x[i] for i in free), order=1, modes=("fwd", "rev"), eps=1e-6)
+
+
+def test_the_note_law_is_unchanged_by_the_new_fields():
+    """law="note" ignores gear, manual pitch and spin (the kernel's concern) and takes no
+    cap: the forces are those of the note's law (the reference at the top)."""
+    p = Propeller(J0=0.6, F0=0.3, radius=0.9, inertia=1.0, gear_ratio=0.5, spin=0.0)
+    for v, w in [(60.0, 200.0), (5.0, 200.0), (240.0, 200.0), (40.0, 0.0)]:
+        np.testing.assert_allclose(propeller_forces(p, v, w, 1.1),
+                                   ref_forces(0.6, 0.3, 0.85, 0.9, 8, v, w, 1.1), rtol=1e-12)
+    with pytest.raises(InputError, match="C_max"):
+        Propeller(J0=0.6, F0=0.3, radius=0.9, inertia=1.0, C_max=1.5)
+    # YASim's law has no thrust-stall check at cruise
+    Propeller.from_cruise(**dict(CRUISE, radius=0.3), law="yasim")

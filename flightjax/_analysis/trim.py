@@ -22,6 +22,8 @@ the cause when there is no steady solution within the control limits.
 
 from __future__ import annotations
 
+import dataclasses
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -102,8 +104,8 @@ def _unpack(aircraft: Aircraft, z, airspeed, altitude, climb_angle, heading, ome
                                  -altitude]),
                   v_w=v_w, q_wb=q_wb, omega_b=jnp.zeros(3, v_w.dtype), prop_omega=prop_omega,
                   prop_pitch=prop_pitch)
-    controls = Controls(**{**{k: getattr(base_controls, k)
-                              for k in base_controls.__dataclass_fields__},
+    controls = Controls(**{**{f.name: getattr(base_controls, f.name)
+                              for f in dataclasses.fields(base_controls)},
                            "throttle": throttle, "elevator": elevator, "aileron": aileron,
                            "rudder": rudder})
     return state, controls, alpha, beta, climb_angle
@@ -207,9 +209,9 @@ def _diagnose(aircraft: Aircraft, result: TrimResult, stall_alpha: float | None,
     c = result.controls
     problems = []
     thr = float(c.throttle)
-    if aircraft.n_propellers == 0 and not glide:
-        problems.append("no propulsion: an aircraft without propellers can only glide "
-                        "(trim with climb_angle=None)")
+    if aircraft.n_propellers + aircraft.n_jets + aircraft.n_thrusters == 0 and not glide:
+        problems.append("no propulsion: an aircraft without propellers, jets or thrusters "
+                        "can only glide (trim with climb_angle=None)")
     elif thr > 1.0 + 1e-9:
         problems.append(f"not enough power: needs throttle {thr:.3g} > 1")
     if thr < -1e-9:
