@@ -85,9 +85,10 @@ def _states(ac, B, rng):
 def _controls(B, rng, n_steps=None):
     shape = (B, 1) if n_steps is None else (B, n_steps)
     u = lambda lo, hi: jnp.asarray(rng.uniform(lo, hi, shape))  # noqa: E731
-    return fj.Controls(throttle=u(0, 1), elevator=u(-1, 1), aileron=u(-1, 1),
-                       rudder=u(-1, 1), flaps=u(0, 1), prop_speed_target=u(-50, 250),
-                       prop_feather=u(0, 0.3))
+    c = fj.Controls(throttle=u(0, 1), elevator=u(-1, 1), aileron=u(-1, 1),
+                    rudder=u(-1, 1), flaps=u(0, 1), prop_speed_target=u(-50, 250),
+                    prop_feather=u(0, 0.3))
+    return jax.tree.map(lambda x: jnp.broadcast_to(x, shape), c)  # trims etc. per aircraft
 
 
 def _assert_close(a, b, rtol=RTOL, what=""):
@@ -120,9 +121,8 @@ def test_batched_derivative_matches_state_derivative(name, fleet):
     @jax.jit  # one compiled program each (op-by-op dispatch of the kernel is slow)
     def batched(acs, states, c1, wind, one):
         prep = bk.prepare(acs, 1, fleet, one)
-        fr = bk.frames(prep, jnp.stack([c1.elevator, c1.aileron, c1.rudder, c1.flaps]))
-        return bk.derivative(prep, bk.to_lanes(states, 1),
-                             (c1.throttle, c1.prop_speed_target, c1.prop_feather), wind.T, fr)
+        return bk.derivative(prep, bk.to_lanes(states, 1), bk.frames(prep, c1.channels()),
+                             wind.T)
 
     d = batched(acs, states, c1, wind, jnp.ones(()))
     _assert_close(jax.tree.map(lambda x: jnp.moveaxis(x, -1, 0), d), ref, what=name)
@@ -137,13 +137,11 @@ def test_batched_derivative_shared_frames_and_single_aircraft():
     c = fj.Controls(throttle=0.6, elevator=-0.2, aileron=0.1, rudder=0.05, flaps=0.3)
     mp = ac.mass_properties()
     ref = jax.jit(jax.vmap(lambda s: fj.state_derivative(ac, mp, s, c, jnp.zeros(3))))(states)
-    u = jnp.stack([c.elevator, c.aileron, c.rudder, c.flaps])
 
     @functools.partial(jax.jit, static_argnums=2)
     def batched(s, one, n_lanes):
         prep = bk.prepare(ac, n_lanes, False, one)
-        return bk.derivative(prep, s, (c.throttle, 0.0, 0.0), jnp.zeros(3),
-                             bk.frames(prep, u))
+        return bk.derivative(prep, s, bk.frames(prep, c.channels()), jnp.zeros(3))
 
     d = batched(bk.to_lanes(states, 1), jnp.ones(()), 1)
     _assert_close(jax.tree.map(lambda x: jnp.moveaxis(x, -1, 0), d), ref, what="shared")

@@ -38,7 +38,8 @@ __all__ = ["ControlMap", "CHANNELS", "channel_values", "outputs", "surface_actua
 #: The control channels a mapping can read (the fields of :class:`flightjax.Controls`).
 CHANNELS = ("throttle", "elevator", "aileron", "rudder", "flaps", "prop_speed_target",
             "prop_feather", "elevator_trim", "aileron_trim", "rudder_trim", "spoilers",
-            "speedbrake", "mixture", "advance", "condition", "reheat", "boost")
+            "speedbrake", "slats", "mixture", "condition", "boost", "wastegate", "magnetos",
+            "starter", "pitch_command", "reheat", "thrust_vector", "reverse_thrust")
 
 
 class ControlMap(eqx.Module):

@@ -9,10 +9,16 @@ import jax.numpy as jnp
 
 from .._validation import as_array
 
-__all__ = ["Controls", "SURFACE_CHANNELS", "surface_inputs"]
+__all__ = ["Controls", "SURFACE_CHANNELS", "ENGINE_DEFAULTS", "surface_inputs"]
 
 #: Order of the control channels that surfaces can be tied to (``Surface.control_gain``).
 SURFACE_CHANNELS = ("elevator", "aileron", "rudder", "flaps")
+
+#: The value an engine control takes where it is None (YASim's, where a control is not
+#: mapped; mixture 1 as yasim-proptest sets it). docs/model.md, sections 4.7-4.8.
+ENGINE_DEFAULTS = {"mixture": 1.0, "condition": 1.0, "boost": 1.0, "wastegate": 1.0,
+                   "magnetos": 3.0, "starter": 0.0, "pitch_command": 0.0, "reheat": 0.0,
+                   "thrust_vector": 0.0, "reverse_thrust": 0.0}
 
 
 def surface_inputs(channels: dict):
@@ -21,6 +27,10 @@ def surface_inputs(channels: dict):
     return jnp.stack([channels["elevator"] + channels["elevator_trim"],
                       channels["aileron"] + channels["aileron_trim"],
                       channels["rudder"] + channels["rudder_trim"], channels["flaps"]])
+
+
+def _optional_array(x):
+    return None if x is None else jnp.asarray(x)
 
 
 class Controls(eqx.Module):
@@ -39,10 +49,21 @@ class Controls(eqx.Module):
     - `prop_feather`: 0 (normal) .. 1 (feathered) for variable-pitch propellers.
     - `elevator_trim`, `aileron_trim`, `rudder_trim`: -1 .. 1, added to the control's
       input (the same signs).
-    - `spoilers`, `speedbrake`: 0 .. 1.
-    - `mixture` [1], `advance` [1] (a constant-speed propeller's speed lever, 0 .. 1 from
-      its minimum to its maximum speed), `condition` [1] (a turbine's condition lever),
-      `reheat` [0], `boost` [1] (a supercharger's boost control): engine controls.
+    - `spoilers`, `speedbrake`, `slats`: 0 .. 1 (a YASim aircraft's spoilers, speed
+      brake and slats; its control map says which surfaces they move).
+
+    The controls of YASim's engines, manual-pitch propellers and jets (docs/model.md,
+    sections 4.6-4.8); flightjax's own engines ignore them. Each is None (the default: the
+    value in brackets, YASim's where a control is not mapped; None fields are no pytree
+    leaves) or an array like the fields above:
+
+    - `mixture`: 0 .. 1 [1, as yasim-proptest; YASim leaves an unmapped mixture 0].
+    - `condition`: a turbine's condition lever [1].
+    - `boost`, `wastegate`: a piston engine's boost and wastegate controls [1].
+    - `magnetos`: 0 .. 3 [3]; `starter`: != 0 cranks [0].
+    - `pitch_command`: 0 .. 1, a manual-pitch propeller's pitch [0].
+    - `reheat`: 0 .. 1; `thrust_vector`: 0 .. 1 of a jet's vectoring angle;
+      `reverse_thrust`: != 0 deploys a jet's reverser [0].
 
     flightjax's own configs use the first seven (and the trims, through
     :meth:`surface_inputs`); a YASim aircraft reads what its control map routes
@@ -61,11 +82,17 @@ class Controls(eqx.Module):
     rudder_trim: jnp.ndarray = eqx.field(converter=jnp.asarray, default=0.0)
     spoilers: jnp.ndarray = eqx.field(converter=jnp.asarray, default=0.0)
     speedbrake: jnp.ndarray = eqx.field(converter=jnp.asarray, default=0.0)
-    mixture: jnp.ndarray = eqx.field(converter=jnp.asarray, default=1.0)
-    advance: jnp.ndarray = eqx.field(converter=jnp.asarray, default=1.0)
-    condition: jnp.ndarray = eqx.field(converter=jnp.asarray, default=1.0)
-    reheat: jnp.ndarray = eqx.field(converter=jnp.asarray, default=0.0)
-    boost: jnp.ndarray = eqx.field(converter=jnp.asarray, default=1.0)
+    slats: jnp.ndarray = eqx.field(converter=jnp.asarray, default=0.0)
+    mixture: jnp.ndarray | None = eqx.field(converter=_optional_array, default=None)
+    condition: jnp.ndarray | None = eqx.field(converter=_optional_array, default=None)
+    boost: jnp.ndarray | None = eqx.field(converter=_optional_array, default=None)
+    wastegate: jnp.ndarray | None = eqx.field(converter=_optional_array, default=None)
+    magnetos: jnp.ndarray | None = eqx.field(converter=_optional_array, default=None)
+    starter: jnp.ndarray | None = eqx.field(converter=_optional_array, default=None)
+    pitch_command: jnp.ndarray | None = eqx.field(converter=_optional_array, default=None)
+    reheat: jnp.ndarray | None = eqx.field(converter=_optional_array, default=None)
+    thrust_vector: jnp.ndarray | None = eqx.field(converter=_optional_array, default=None)
+    reverse_thrust: jnp.ndarray | None = eqx.field(converter=_optional_array, default=None)
 
     def surface_inputs(self):
         """``(..., 4)`` inputs in the order of :data:`SURFACE_CHANNELS`, the trims added
@@ -73,8 +100,10 @@ class Controls(eqx.Module):
         return jnp.moveaxis(surface_inputs(self.channels()), 0, -1)
 
     def channels(self) -> dict:
-        """Every field by name (the channels of the control map)."""
-        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        """Every field by name (the channels of the control map), the engine controls
+        that are None at their defaults (:data:`ENGINE_DEFAULTS`)."""
+        return {f.name: (ENGINE_DEFAULTS[f.name] if (v := getattr(self, f.name)) is None
+                         else v) for f in dataclasses.fields(self)}
 
     def validated(self, n_steps: int | None = None) -> Controls:
         """Return a copy with float arrays of the default dtype, checking that every field
@@ -82,6 +111,9 @@ class Controls(eqx.Module):
         fields = {}
         for f in dataclasses.fields(self):
             name, value = f.name, getattr(self, f.name)
+            if value is None:
+                fields[name] = None
+                continue
             ndim = jnp.ndim(value)
             shape = () if ndim == 0 else (n_steps,) if n_steps is not None else (None,)
             fields[name] = as_array(f"controls.{name}", value, shape)
@@ -90,6 +122,6 @@ class Controls(eqx.Module):
     def at(self, k) -> Controls:
         """The controls of step `k` of a time series (scalars pass through)."""
         return Controls(**{
-            f.name: (v if jnp.ndim(v := getattr(self, f.name)) == 0 else v[k])
+            f.name: (v if (v := getattr(self, f.name)) is None or jnp.ndim(v) == 0 else v[k])
             for f in dataclasses.fields(self)
         })

@@ -25,13 +25,19 @@ import jax
 import jax.numpy as jnp
 
 from .aircraft import Aircraft
-from .atmosphere import G0, isa
+from .atmosphere import G0, density, isa
 from .control_map import ControlMap, outputs, surface_actuators
-from .controls import Controls, surface_inputs
+from .controls import ENGINE_DEFAULTS, Controls, surface_inputs
 from .layout import keep, to_kernel
 from .linalg import matvec, transpose
 from .mass import MassProperties
-from .propulsion import PropulsionCoefficients, prepare_propulsion, propulsion_kernel
+from .propulsion import (
+    ExtraControls,
+    PropulsionCoefficients,
+    prepare_propulsion,
+    propulsion_kernel,
+    propulsion_needs_air,
+)
 from .rigid_body import angular_acceleration
 from .rotations import quat_derivative, quat_normalize, quat_to_matrix
 from .state import State
@@ -120,9 +126,11 @@ def prepare(aircraft: Aircraft, n_lanes: int = 0, batched: bool = False, one=Non
     cg = k(mp.cg_b, 1)
     surfaces = (None if aircraft.surfaces is None
                 else prepare_surfaces(aircraft.surfaces, cg, n_lanes, batched))
-    propulsion = (None if aircraft.propellers is None
+    propulsion = (None if (aircraft.propellers is None and aircraft.jets is None
+                           and aircraft.thrusters is None)
                   else prepare_propulsion(aircraft.propellers, aircraft.engines, cg, n_lanes,
-                                          batched))
+                                          batched, jets=aircraft.jets,
+                                          thrusters=aircraft.thrusters))
     cm = aircraft.control_map
     if cm is not None and batched:  # the routing is static; its numbers may be per aircraft
         cm = jax.tree.map(lambda x: jnp.moveaxis(x, 0, -1) if n_lanes else x[0], cm)
@@ -136,8 +144,9 @@ class StepInputs(NamedTuple):
     - `frames`: the deflected :class:`SurfaceFrames` (or None without surfaces).
     - `actuators`: the surfaces' moving parts (:class:`SurfaceActuators`), or None
       without a control map.
-    - `propulsion`: ``(throttle, prop_speed_target, prop_feather)`` of the propellers,
-      each broadcastable to ``(n_p, *L)``.
+    - `propulsion`: ``(throttle, prop_speed_target, prop_feather, *extra)``, `extra` the
+      fields of :class:`flightjax._physics.propulsion.ExtraControls` in order; each
+      broadcastable to ``L`` or per element ``(n_all, *L)`` (propellers, jets, thrusters).
     """
 
     frames: SurfaceFrames | None
@@ -154,6 +163,8 @@ def frames(prep: Prepared, channels: dict) -> StepInputs:
     the deflections of ``Surface.control_gain`` (the trims added), the control map's
     parts, and the propellers' controls.
     """
+    # an engine control left None takes its default (docs/model.md, sections 4.7-4.8)
+    channels = {**ENGINE_DEFAULTS, **{k: v for k, v in channels.items() if v is not None}}
     fr = act = None
     lanes = jnp.broadcast_shapes(*(jnp.shape(channels[c]) for c in
                                    ("elevator", "aileron", "rudder", "flaps")))
@@ -165,14 +176,24 @@ def frames(prep: Prepared, channels: dict) -> StepInputs:
         left, right = outputs(cm, channels, lanes)
         if prep.surfaces is not None:
             act = surface_actuators(cm, left, right, prep.surfaces.half_c0.shape[0], lanes)
-    prop = (channels["throttle"], channels["prop_speed_target"], channels["prop_feather"])
-    if cm is not None and prep.propulsion is not None:
-        routed = cm.thruster_parts.get(("propellers", "throttle"))
-        if routed is not None:  # each propeller's throttle from its output, clipped
-            n_p = len(routed)
-            th = jnp.stack([left[o] if o >= 0 else jnp.zeros(lanes, cm.src0.dtype)
-                            for o in routed]) if n_p else None
-            prop = (jnp.clip(th, -1.0, 1.0), prop[1], prop[2])
+    throttle = channels["throttle"]
+    pc = prep.propulsion
+    if cm is not None and pc is not None and any(k[1] == "throttle" for k in cm.thruster_parts):
+        # each element's throttle from the output its mapping drives (0 where none does),
+        # clipped as YASim clips it; an element kind without a mapping takes the channel
+        per_kind = []
+        for kind, n in (("propellers", pc.n_propellers), ("jets", pc.n_jets),
+                        ("thrusters", pc.n_thrusters)):
+            routed = cm.thruster_parts.get((kind, "throttle"))
+            if routed is None:
+                per_kind += [jnp.broadcast_to(throttle, lanes)] * n
+            else:
+                lo = -1.0 if kind == "thrusters" else 0.0
+                per_kind += [jnp.clip(left[o], lo, 1.0) if o >= 0
+                             else jnp.zeros(lanes, cm.src0.dtype) for o in routed]
+        throttle = jnp.stack(per_kind)
+    prop = (throttle, channels["prop_speed_target"], channels["prop_feather"],
+            *(channels[f] for f in ExtraControls._fields))
     return StepInputs(fr, act, prop)
 
 
@@ -188,7 +209,8 @@ def loads(prep: Prepared, y: State, step: StepInputs, wind_w) -> Loads:
     - `wind_w`: ``(3, *L)`` (or broadcastable) m/s, world axes.
 
     **Returns:** :class:`Loads` in the kernel layout. The air data ``(v_air, rho)`` (and
-    the speed of sound where a surface has YASim's terms) are materialised once
+    the speed of sound where a surface has YASim's terms, the pressure and temperature
+    where YASim's engines or jets need them) are materialised once
     (:func:`flightjax._physics.layout.keep`).
     """
     one = prep.one
@@ -196,11 +218,17 @@ def loads(prep: Prepared, y: State, step: StepInputs, wind_w) -> Loads:
     dv = tuple(wind_w[i] - y.v_w[i] for i in range(3))
     v_air = matvec(transpose(R), dv)  # air velocity relative to the CG, body axes
     extended = prep.surfaces is not None and prep.surfaces.yasim is not None
-    atm = isa(-y.p_w[2])
-    air = keep(jnp.stack([*v_air, atm.density] + ([atm.speed_of_sound] if extended else [])),
-               one)
+    need_air = prep.propulsion is not None and propulsion_needs_air(prep.propulsion)
+    if extended or need_air:
+        atm = isa(-y.p_w[2])
+        extra_air = ([atm.speed_of_sound] if extended else []) + (
+            [atm.pressure, atm.temperature] if need_air else [])
+        air = keep(jnp.stack([*v_air, atm.density, *extra_air]), one)
+    else:
+        air = keep(jnp.stack([*v_air, density(-y.p_w[2])]), one)
     v_air, rho = (air[0], air[1], air[2]), air[3]
     sound = air[4] if extended else None
+    pressure, temperature = (air[-2], air[-1]) if need_air else (None, None)
     omega = (y.omega_b[0], y.omega_b[1], y.omega_b[2])
     zero = jnp.zeros_like(rho)
     F, tau, h = (zero,) * 3, (zero,) * 3, (zero,) * 3
@@ -210,13 +238,15 @@ def loads(prep: Prepared, y: State, step: StepInputs, wind_w) -> Loads:
     omega_dot = jnp.zeros(y.prop_omega.shape, rho.dtype)
     pitch_dot = omega_dot
     if prep.propulsion is not None:
-        throttle, target, feather = step.propulsion
+        throttle, target, feather, *extra = step.propulsion
         pl = propulsion_kernel(prep.propulsion, y.prop_omega, y.prop_pitch, v_air, omega,
-                               rho, throttle, target, feather, one)
+                               rho, throttle, target, feather, one, pressure=pressure,
+                               temperature=temperature, extra=ExtraControls(*extra))
         F = tuple(F[i] + pl.force_b[i] for i in range(3))
         tau = tuple(tau[i] + pl.torque_b[i] for i in range(3))
         h = pl.h_b
-        omega_dot, pitch_dot = pl.prop_omega_dot, pl.prop_pitch_dot
+        if prep.propulsion.propellers is not None:
+            omega_dot, pitch_dot = pl.prop_omega_dot, pl.prop_pitch_dot
     return Loads(F, tau, h, omega_dot, pitch_dot, rho)
 
 

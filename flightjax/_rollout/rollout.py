@@ -4,10 +4,11 @@ One loop serves every rollout of flightjax: :func:`flightjax.simulate` (one airc
 shape ``()``), :func:`flightjax.simulate_batch` (each chunk of a batch, ``(B,)``),
 :func:`flightjax.simulate_with_status` (with the health status), and the fits' segments.
 
-Inputs are in the kernel layout (:mod:`flightjax._physics.layout`); the controls are seven
-arrays ``(b, t)`` (throttle, elevator, aileron, rudder, flaps, prop_speed_target,
-prop_feather) and the wind ``(b, t, 3)``, with ``b`` 1 (shared by the lanes) or the lane
-count and ``t`` 1 (constant) or ``n_steps`` (one value per step, held over the step).
+Inputs are in the kernel layout (:mod:`flightjax._physics.layout`); the controls are the
+arrays ``(b, t)`` of :data:`CONTROL_FIELDS` (throttle, elevator, aileron, rudder, flaps,
+prop_speed_target, prop_feather, then the controls of YASim's engines and jets) and the
+wind ``(b, t, 3)``, with ``b`` 1 (shared by the lanes) or the lane count and ``t`` 1
+(constant) or ``n_steps`` (one value per step, held over the step).
 """
 
 from __future__ import annotations
@@ -26,7 +27,8 @@ from .integrator import rk4_step, rk4_step_looped
 __all__ = ["rollout", "CONTROL_FIELDS"]
 
 #: The order of the control arrays of :func:`rollout`: every channel of
-#: :class:`flightjax.Controls`.
+#: :class:`flightjax.Controls` (YASim's engine and jet controls may be None: their
+#: defaults, :data:`flightjax._physics.controls.ENGINE_DEFAULTS`).
 CONTROL_FIELDS = CHANNELS
 
 
@@ -55,7 +57,8 @@ def rollout(prep: dk.Prepared, y0: State, dt, ctrl, wind, *, n_lanes: int, n_ste
       set, materialises the stage values).
     - `y0`: the initial state in the kernel layout (leaves ``(k, *L)``).
     - `dt`: () s.
-    - `ctrl`: 7 arrays ``(b, t)`` (:data:`CONTROL_FIELDS`); `wind`: ``(b, t, 3)`` m/s.
+    - `ctrl`: one array ``(b, t)`` per :data:`CONTROL_FIELDS` (the engine controls may be
+      None: their defaults); `wind`: ``(b, t, 3)`` m/s.
     - `n_lanes`: 0 (one aircraft) or 1; `n_steps`, `save_every`: static; the trajectory
       holds every `save_every`-th state.
     - `checkpoint_every`: None, or rematerialise the reverse pass in segments of this many
@@ -79,12 +82,13 @@ def rollout(prep: dk.Prepared, y0: State, dt, ctrl, wind, *, n_lanes: int, n_ste
         w = wind[:, k] if wind.shape[1] > 1 else wind[:, 0]   # (b, 3)
         return w[0] if (w.shape[0] == 1 or not n_lanes) else w.T
 
-    series = any(x.shape[1] > 1 for x in ctrl)
+    series = any(x is not None and x.shape[1] > 1 for x in ctrl)
 
     def step_inputs(prep, ctrl, k):
         # this step's controls, materialised: a dynamic slice fused into the kernel's
         # loops would keep them from being vectorised
-        c = [at(x, k) if x.shape[1] == 1 else keep(at(x, k), prep.one) for x in ctrl]
+        c = [None if x is None else at(x, k) if x.shape[1] == 1 else keep(at(x, k), prep.one)
+             for x in ctrl]
         return dk.frames(prep, dict(zip(CONTROL_FIELDS, c, strict=True)))
 
     # controls constant over the rollout: what they do is computed once

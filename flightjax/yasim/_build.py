@@ -33,9 +33,6 @@ from ._summary import summary
 
 __all__ = ["Solution", "YasimAircraft", "build", "load", "control_map", "surface_names"]
 
-#: The engine channels of flightjax that FlightGear's engine properties carry (the
-#: propeller-pitch lever is flightjax's ``advance``).
-_CHANNEL_ALIAS = {"propeller_pitch": "advance", "slats": "slats"}
 
 
 class Solution(eqx.Module):
@@ -147,7 +144,7 @@ def control_map(model: YasimModel, numbers: Numbers | None = None,
     channel, scale, value, active = [], [], [], []
     for m in ctl.mappings:
         ch = channel_of(m.property) if channels else None
-        name = _CHANNEL_ALIAS.get(ch.name, ch.name) if ch is not None else ""
+        name = ch.name if ch is not None else ""
         if name and name in CHANNELS:
             channel.append((name, -1 if ch.engine is None else ch.engine))
             scale.append(ch.sign)

@@ -307,9 +307,9 @@ FLIGHT_CHANNELS: dict[str, tuple[str, float]] = {
 
 #: ``/controls/engines/engine[i]/<name>`` -> flightjax channel (sign +1, per engine i).
 ENGINE_CHANNELS: dict[str, str] = {
-    "throttle": "throttle", "mixture": "mixture", "propeller-pitch": "propeller_pitch",
+    "throttle": "throttle", "mixture": "mixture", "propeller-pitch": "pitch_command",
     "condition": "condition", "reheat": "reheat", "boost": "boost",
-    "propeller-feather": "prop_feather",
+    "propeller-feather": "prop_feather", "magnetos": "magnetos", "starter": "starter",
 }
 
 _ENGINE = re.compile(r"controls/engines/engine(?:\[(\d+)\])?/([\w-]+)")
