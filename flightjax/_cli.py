@@ -29,11 +29,44 @@ def _progress(done: int, total: int, start: float, label: str) -> None:
           file=sys.stderr, flush=True)
 
 
-def _load(path: str, x64: bool):
+def _yasim_solution(args):
+    """The solver's results for a YASim file: --solution TEXT or --solution-from FILE (what
+    ``yasim FILE -test`` printed)."""
+    from . import yasim
+    from ._validation import InputError
+
+    text, path = getattr(args, "solution", None), getattr(args, "solution_from", None)
+    if text and path:
+        raise InputError("--solution and --solution-from: give one")
+    if path:
+        try:
+            with open(path, encoding="utf-8") as fh:
+                return yasim.Solution.from_test_output(fh.read())
+        except OSError as e:
+            raise InputError(f"--solution-from: cannot read {path!r}: {e.strerror}") from None
+    if text:
+        return yasim.Solution.parse(text)
+    raise InputError("a YASim file needs the solver's results: --solution "
+                     "drag=...,lift=...,aoa=...,tail=...,elevator=... or --solution-from "
+                     "FILE (the output of `yasim FILE -test`)")
+
+
+def _load(path: str, x64: bool, args=None):
+    """A config: TOML, or a YASim ``.xml`` file (with the solution in `args`)."""
     import jax
 
     if x64:
         jax.config.update("jax_enable_x64", True)
+    if str(path).lower().endswith(".xml"):
+        from . import yasim
+        from ._io.config import AircraftConfig
+
+        ya = yasim.load(path, solution=_yasim_solution(args))
+        cruise = ya.model.numbers.cruise
+        return AircraftConfig(aircraft=ya.aircraft, name=os.path.basename(path)[:-4],
+                              cruise_speed=float(np.asarray(cruise["speed"])),
+                              cruise_altitude=float(np.asarray(cruise["alt"])),
+                              stall_alpha=None, description={})
     from ._io.config import load_aircraft
 
     return load_aircraft(path)
@@ -71,7 +104,7 @@ def _print_trim(r, out=None) -> None:
 
 
 def cmd_trim(args) -> int:
-    cfg = _load(args.config, args.x64)
+    cfg = _load(args.config, args.x64, args)
     airspeed = args.airspeed or cfg.cruise_speed
     altitude = cfg.cruise_altitude if args.altitude is None else args.altitude
     r = _trim(cfg, airspeed, altitude, args.climb)
@@ -95,7 +128,7 @@ def cmd_simulate(args) -> int:
     from ._physics.controls import Controls
     from ._rollout.simulate import simulate
 
-    cfg = _load(args.config, args.x64)
+    cfg = _load(args.config, args.x64, args)
     airspeed = args.airspeed or cfg.cruise_speed
     altitude = cfg.cruise_altitude if args.altitude is None else args.altitude
     r = _trim(cfg, airspeed, altitude, args.climb)
@@ -181,7 +214,7 @@ def cmd_polar(args) -> int:
 
     from ._analysis.sweep import polar, polar_summary, polar_table
 
-    cfg = _load(args.config, args.x64)
+    cfg = _load(args.config, args.x64, args)
     ac = cfg.aircraft
     if ac.surfaces is None:
         print(f"{args.config}: the aircraft has no surfaces", file=sys.stderr)
@@ -205,12 +238,37 @@ def cmd_polar(args) -> int:
     return 0
 
 
+def cmd_yasim(args) -> int:
+    import jax
+
+    from . import yasim
+    from .yasim import _tables
+
+    if args.x64:
+        jax.config.update("jax_enable_x64", True)
+    if args.mode == "m":
+        model = yasim.parse(args.config)
+        print(yasim.m_table(yasim.mass_model(model.structure, model.numbers, "approach")))
+        return 0
+    ya = yasim.load(args.config, solution=_yasim_solution(args))
+    if args.mode == "g":
+        alt = 5000.0 if args.altitude is None else args.altitude
+        sys.stdout.write(_tables.format_g_table(_tables.g_table(
+            ya, alt, args.speed, args.configuration)))
+    elif args.mode == "d":
+        alt = 2000.0 if args.altitude is None else args.altitude
+        sys.stdout.write(_tables.format_d_table(_tables.d_table(ya, alt, args.configuration)))
+    else:
+        print(_tables.format_test_report(ya))
+    return 0
+
+
 def cmd_info(args) -> int:
     import jax
 
     from ._physics.propeller import efficiency_constants
 
-    cfg = _load(args.config, args.x64)
+    cfg = _load(args.config, args.x64, args)
     ac = cfg.aircraft
     mp = ac.mass_properties()
     print(f"{cfg.name}  ({args.config})")
@@ -325,7 +383,7 @@ def cmd_fit(args) -> int:
     from ._io.flight_files import load_flight
 
     checkpoint, resume = _fit_checkpoint(args)
-    cfg = _load(args.config, args.x64)
+    cfg = _load(args.config, args.x64, args)
     flights = [load_flight(p) for p in args.data]
     start = time.perf_counter()
     total = args.steps or DEFAULT_STEPS[args.optimizer]
@@ -389,7 +447,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_config_reference)
 
     def flight_args(p):
-        p.add_argument("config", help="aircraft config file (TOML)")
+        p.add_argument("config", help="aircraft config: TOML, or a YASim .xml file (with --solution)")
         p.add_argument("--airspeed", type=float, default=None,
                        help="true airspeed, m/s (default: the config's cruise speed)")
         p.add_argument("--altitude", type=float, default=None,
@@ -416,7 +474,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_trim)
 
     p = sub.add_parser("polar", help="table of CL, CD, Cm against angle of attack")
-    p.add_argument("config", help="aircraft config file (TOML)")
+    p.add_argument("config", help="aircraft config: TOML, or a YASim .xml file (with --solution)")
     p.add_argument("--alpha-min", type=float, default=-10.0, help="deg")
     p.add_argument("--alpha-max", type=float, default=30.0, help="deg")
     p.add_argument("--alpha-step", type=float, default=1.0, help="deg")
@@ -426,7 +484,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_polar)
 
     p = sub.add_parser("fit", help="fit coefficients to recorded flights (CSV or NPZ)")
-    p.add_argument("config", help="aircraft config file (TOML): the starting point")
+    p.add_argument("config", help="aircraft config (TOML, or YASim .xml with --solution): the starting point")
     p.add_argument("data", nargs="+", help="flight data files (flightjax CSV or NPZ)")
     p.add_argument("--fit", action="append", required=True, metavar="PATTERN",
                    help="coefficients to fit, e.g. 'wing*.c0' or 'prop.J0' (repeatable; "
@@ -458,8 +516,38 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_fit)
 
     p = sub.add_parser("info", help="mass, CG, inertia, surfaces and propeller calibration")
-    p.add_argument("config", help="aircraft config file (TOML)")
+    p.add_argument("config", help="aircraft config: TOML, or a YASim .xml file (with --solution)")
     p.set_defaults(func=cmd_info)
+
+    p = sub.add_parser(
+        "yasim", prefix_chars="-",
+        help="print what FlightGear's `yasim` tool prints (-test, -g, -d, -m), computed by "
+             "flightjax, in the tool's layout")
+    p.add_argument("config", help="YASim aircraft file (.xml)")
+    mode = p.add_mutually_exclusive_group()
+    for flag, what in (("-test", "the solution report (the default)"),
+                       ("-g", "lift and drag from -15 to 90 deg"),
+                       ("-d", "drag from 15 to 150 kt at the cruise AoA"),
+                       ("-m", "the point masses")):
+        mode.add_argument(flag, dest="mode", action="store_const", const=flag[1:], help=what)
+    p.add_argument("-a", dest="altitude", type=float, default=None, metavar="METERS",
+                   help="altitude, m (default 5000 for -g, 2000 for -d)")
+    p.add_argument("-s", dest="speed", type=float, default=100.0, metavar="KNOTS",
+                   help="airspeed for -g, kt (default 100)")
+    cfg = p.add_mutually_exclusive_group()
+    cfg.add_argument("-approach", dest="configuration", action="store_const",
+                     const="approach", help="the approach configuration's controls")
+    cfg.add_argument("-cruise", dest="configuration", action="store_const", const="cruise",
+                     help="the cruise configuration's controls")
+    p.set_defaults(func=cmd_yasim, mode="test", configuration=None)
+    for name, sp in sub.choices.items():
+        if name != "config-reference":
+            sp.add_argument("--solution", default=None, metavar="KEY=VALUE,...",
+                            help="a YASim file's solver results: drag (Drag Coefficient / "
+                                 "1000), lift, aoa, tail (deg), elevator")
+            sp.add_argument("--solution-from", default=None, metavar="FILE",
+                            help="a YASim file's solver results from what `yasim FILE -test` "
+                                 "printed")
     return parser
 
 

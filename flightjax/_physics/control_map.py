@@ -60,8 +60,10 @@ class ControlMap(eqx.Module):
       ``"slat"``, ``"spoiler"``, ``"incidence"``; output ``-1``: not driven (0); side 0
       takes the left value, 1 the right.
     - `incidence_range`: ``(n, 2)`` rad, the limits of each surface's driven incidence.
-    - `thruster_parts`: static dict ``(element kind, control) -> tuple of output per
-      element`` (e.g. ``("propellers", "throttle")``), for the propulsion kernel.
+    - `thruster_parts`: static dict ``(element kind, control) -> (outputs, lo, hi)``
+      (e.g. ``("propellers", "throttle")``): the output driving each element of the kind
+      (-1: none, the control's default), clipped to ``[lo, hi]``; a propulsion control of
+      :class:`flightjax.Controls` (``throttle``, ``mixture``, ...) for the kernel.
     """
 
     channel: tuple = eqx.field(static=True)

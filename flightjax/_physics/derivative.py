@@ -176,28 +176,34 @@ def frames(prep: Prepared, channels: dict) -> StepInputs:
         left, right = outputs(cm, channels, lanes)
         if prep.surfaces is not None:
             act = surface_actuators(cm, left, right, prep.surfaces.half_c0.shape[0], lanes)
-    throttle = channels["throttle"]
+    fields = ("throttle", "prop_speed_target", "prop_feather", *ExtraControls._fields)
+    values = {f: channels[f] for f in fields}
     pc = prep.propulsion
-    if cm is not None and pc is not None and any(k[1] == "throttle" for k in cm.thruster_parts):
-        # each element's throttle from the output its mapping drives (0 where none does),
-        # clipped as YASim clips it; an element kind without a mapping takes the channel
-        per_kind = []
-        for kind, n in (("propellers", pc.n_propellers), ("jets", pc.n_jets),
-                        ("thrusters", pc.n_thrusters)):
-            routed = cm.thruster_parts.get((kind, "throttle"))
-            if routed is None:
-                per_kind += [jnp.broadcast_to(throttle, lanes)] * n
-            else:
-                lo = -1.0 if kind == "thrusters" else 0.0
-                per_kind += [jnp.clip(left[o], lo, 1.0) if o >= 0
-                             else jnp.zeros(lanes, cm.src0.dtype) for o in routed]
-        throttle = jnp.stack(per_kind)
-    prop = (throttle, channels["prop_speed_target"], channels["prop_feather"],
-            *(channels[f] for f in ExtraControls._fields))
+    if cm is not None and pc is not None and cm.thruster_parts:
+        # a control routed by the map: each element's value from the output its mapping
+        # drives (the control's default where none does), clipped as YASim clamps it; an
+        # element kind without a mapping for the control takes the channel (3.13)
+        counts = (("propellers", pc.n_propellers), ("jets", pc.n_jets),
+                  ("thrusters", pc.n_thrusters))
+        for f in fields:
+            if not any((kind, f) in cm.thruster_parts for kind, _ in counts):
+                continue
+            default = 0.0 if f == "throttle" else ENGINE_DEFAULTS.get(f, 0.0)
+            per_element = []
+            for kind, n in counts:
+                part = cm.thruster_parts.get((kind, f))
+                if part is None:
+                    per_element += [jnp.broadcast_to(values[f], lanes)] * n
+                    continue
+                routed, lo, hi = part
+                per_element += [jnp.clip(left[o], lo, hi) if o >= 0
+                                else jnp.full(lanes, default, cm.src0.dtype) for o in routed]
+            values[f] = jnp.stack(per_element)
+    prop = tuple(values[f] for f in fields)
     return StepInputs(fr, act, prop)
 
 
-def loads(prep: Prepared, y: State, step: StepInputs, wind_w) -> Loads:
+def loads(prep: Prepared, y: State, step: StepInputs, wind_w, *, atmosphere=isa) -> Loads:
     """Aerodynamic and propulsive loads (docs/model.md, equations 1.3, 3.6, 4.10).
 
     **Arguments:**
@@ -207,6 +213,9 @@ def loads(prep: Prepared, y: State, step: StepInputs, wind_w) -> Loads:
       `q_wb` ``(4, *L)``, `prop_omega`, `prop_pitch` ``(n_p, *L)``.
     - `step`: :func:`frames` of this step's controls.
     - `wind_w`: ``(3, *L)`` (or broadcastable) m/s, world axes.
+    - `atmosphere`: the air at an altitude (m): :func:`~flightjax._physics.atmosphere.isa`
+      (the default; docs/model.md, section 5) or
+      :func:`~flightjax._physics.atmosphere.yasim_atmosphere` (YASim's table, 5.4).
 
     **Returns:** :class:`Loads` in the kernel layout. The air data ``(v_air, rho)`` (and
     the speed of sound where a surface has YASim's terms, the pressure and temperature
@@ -220,12 +229,13 @@ def loads(prep: Prepared, y: State, step: StepInputs, wind_w) -> Loads:
     extended = prep.surfaces is not None and prep.surfaces.yasim is not None
     need_air = prep.propulsion is not None and propulsion_needs_air(prep.propulsion)
     if extended or need_air:
-        atm = isa(-y.p_w[2])
+        atm = atmosphere(-y.p_w[2])
         extra_air = ([atm.speed_of_sound] if extended else []) + (
             [atm.pressure, atm.temperature] if need_air else [])
         air = keep(jnp.stack([*v_air, atm.density, *extra_air]), one)
     else:
-        air = keep(jnp.stack([*v_air, density(-y.p_w[2])]), one)
+        air = keep(jnp.stack([*v_air, atmosphere(-y.p_w[2]).density if atmosphere is not isa
+                              else density(-y.p_w[2])]), one)
     v_air, rho = (air[0], air[1], air[2]), air[3]
     sound = air[4] if extended else None
     pressure, temperature = (air[-2], air[-1]) if need_air else (None, None)
@@ -315,7 +325,7 @@ def from_lanes(traj: State, n_lanes: int) -> State:
 
 
 def aircraft_loads(aircraft: Aircraft, mp: MassProperties, state: State, controls: Controls,
-                   wind_w) -> Loads:
+                   wind_w, *, atmosphere=isa) -> Loads:
     """Aerodynamic and propulsive loads on one aircraft (the kernel's :func:`loads`).
     (docs/model.md, equations 1.3, 3.6, 4.10)
 
@@ -327,11 +337,14 @@ def aircraft_loads(aircraft: Aircraft, mp: MassProperties, state: State, control
     - `controls`: the current :class:`Controls` (scalar fields; throttle, speed target and
       feather may be per propeller, ``(n_propellers,)``).
     - `wind_w`: ``(3,)`` m/s, wind velocity in world axes (the air's motion over ground).
+    - `atmosphere`: the air at an altitude, :func:`~flightjax._physics.atmosphere.isa`
+      (default) or :func:`~flightjax._physics.atmosphere.yasim_atmosphere`.
 
     **Returns:** :class:`Loads` (vectors ``(3,)``).
     """
     prep = prepare(aircraft, mass_properties=mp)
-    ld = loads(prep, state, frames(prep, controls.channels()), jnp.asarray(wind_w))
+    ld = loads(prep, state, frames(prep, controls.channels()), jnp.asarray(wind_w),
+               atmosphere=atmosphere)
     return Loads(jnp.stack(ld.force_b), jnp.stack(ld.torque_b), jnp.stack(ld.h_b),
                  ld.prop_omega_dot, ld.prop_pitch_dot, ld.density)
 

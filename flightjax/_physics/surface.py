@@ -118,7 +118,7 @@ class Surface(eqx.Module):
       `flap_drag`: () [1] flap drag factor; `flap_effectiveness`: () [1].
     - `slat_alpha`: () rad [0] stall-angle shift of a full slat; `slat_drag`: () [1];
       `slat_always`: () [0] 1: the full shift whatever the slat (YASim's ORIGINAL).
-    - `spoiler_lift`: () [1] stall-factor scale of a full spoiler; `spoiler_drag`: () [1].
+    - `spoiler_lift`: () [1] stall-factor scale of a full spoiler (any sign); `spoiler_drag`: () [1].
     - `moment_arm`: () m [0] lever of YASim's surface pitching moment (0.1667 chord).
     - `transonic`: () [0] 1: Prandtl-Glauert lift factor and wave drag; `mcrit`: () [0.6]
       critical Mach number.
@@ -241,8 +241,10 @@ class Surface(eqx.Module):
                     f"{name}.stall_peak[{i}]: must be > 0 where a stall angle uses it "
                     f"(the {'forward' if i == 0 else 'reverse'} flow cases), got "
                     f"{float(p.reshape(-1, 2)[np.argmax(bad.reshape(-1, 2).any(-1))][i])!r}")
+        # spoiler_lift may be negative (a spoiler that reverses the lift: YASim reads any
+        # number; ASK-21's airbrakes have lift="-4.3")
         for field in ("cx", "cy", "flap_drag", "flap_effectiveness", "slat_drag",
-                      "spoiler_lift", "spoiler_drag", "moment_arm", "mcrit"):
+                      "spoiler_drag", "moment_arm", "mcrit"):
             val.require_nonnegative(f"{name}.{field}", getattr(self, field))
         for field in ("shear_tilt", "slat_always", "transonic"):
             val.require_range(f"{name}.{field}", getattr(self, field), 0.0, 1.0)

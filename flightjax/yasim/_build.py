@@ -28,6 +28,7 @@ from .._validation import InputError, is_concrete
 from ._controls import ELEVATOR_TRIM, channel_of, configuration_values, evaluate
 from ._geometry import YASIM_TO_FRD, apply_solution, surface_layout, surfaces
 from ._mass import mass_model
+from ._propulsion import propulsion
 from ._model import Numbers, YasimModel, array_namespace, parse
 from ._summary import summary
 
@@ -178,7 +179,41 @@ def control_map(model: YasimModel, numbers: Numbers | None = None,
         invert=tuple(m.invert for m in ctl.mappings),
         split=tuple(m.split for m in ctl.mappings),
         output=tuple(m.output for m in ctl.mappings), n_outputs=len(ctl.outputs),
-        surface_parts=routes, incidence_range=inc_range, thruster_parts={})
+        surface_parts=routes, incidence_range=inc_range, thruster_parts=_thruster_parts(model.structure))
+
+
+#: YASim's controls of propellers, jets and thrusters -> the kernel's propulsion control
+#: (docs/model.md, equation 3.13). ADVANCE, a governed propeller's speed lever, is read by
+#: the tool's tables only (:mod:`flightjax.yasim._tables`): in flight flightjax's governor
+#: targets ``Controls.prop_speed_target`` (or max-rpm).
+_THRUSTER_CONTROLS = {
+    "THROTTLE": "throttle", "MIXTURE": "mixture", "CONDLEVER": "condition",
+    "STARTER": "starter", "MAGNETOS": "magnetos", "REHEAT": "reheat", "BOOST": "boost",
+    "WASTEGATE": "wastegate", "PROPPITCH": "pitch_command", "PROPFEATHER": "prop_feather",
+    "VECTOR": "thrust_vector", "REVERSE_THRUST": "reverse_thrust", "ADVANCE": "advance"}
+
+
+def _thruster_parts(structure) -> dict:
+    """``(kind, control) -> (outputs, lo, hi)``, `kind` ``"propellers"``, ``"jets"`` or
+    ``"thrusters"``: for each propulsion control that some element of a kind has an
+    output for, the output driving each element of that kind (-1: none; the element keeps
+    the control's default, 0 for the throttle) and YASim's clamp of the control. A later
+    output of the same control on the same element wins, as in YASim."""
+    from ._controls import control_range
+
+    ctl = structure.controls
+    kinds = {"propeller": "propellers", "jet": "jets", "thruster": "thrusters"}
+    count = {k: sum(t.kind == k for t in structure.thrusters) for k in kinds}
+    found: dict = {}
+    for o, out in enumerate(ctl.outputs):
+        obj = ctl.objects[out.object]
+        field = _THRUSTER_CONTROLS.get(out.control)
+        if obj.kind in kinds and field is not None:
+            element = structure.thrusters[obj.index].row
+            found.setdefault((kinds[obj.kind], field), ({}, out.control))[0][element] = o
+    return {key: (tuple(els.get(i, -1) for i in range(count[key[0][:-1]])),
+                  *control_range(control))
+            for key, (els, control) in found.items()}
 
 
 def _gear_extension(model, numbers, configuration, solution):
@@ -196,7 +231,8 @@ def _gear_extension(model, numbers, configuration, solution):
 
 
 def build(model: YasimModel, solution: Solution, configuration: str = "approach",
-          numbers: Numbers | None = None) -> Aircraft:
+          numbers: Numbers | None = None, *, held: str | None = None,
+          channels: bool = True) -> Aircraft:
     """The flightjax :class:`~flightjax.Aircraft` of a YASim model (pure, traceable in
     `numbers` and `solution`; docs/yasim.md, section 11).
 
@@ -207,9 +243,15 @@ def build(model: YasimModel, solution: Solution, configuration: str = "approach"
     - `configuration`: the mass state and the held controls: ``"approach"`` (what
       ``yasim -m`` and ``-test`` show), ``"cruise"`` or ``"empty"``.
     - `numbers`: the file's numbers (default the model's; a traced or batched variant).
+    - `held`: the configuration whose control settings the control map holds (default
+      `configuration`; ``yasim -g -cruise`` holds the cruise settings with the approach
+      masses).
+    - `channels`: False: every control property is held, none reads flightjax's
+      :class:`~flightjax.Controls` (the configuration exactly as YASim's solver runs it).
 
-    The thrusters are not part of this aircraft yet (propellers, jets and thrusters are
-    described in docs/yasim.md, section 8).
+    The propellers (with their engines), jets and thrusters are built from the file's
+    concrete numbers (:mod:`flightjax.yasim._propulsion`): array leaves of the aircraft,
+    not traced back to `numbers`.
     """
     numbers = model.numbers if numbers is None else numbers
     st = model.structure
@@ -237,12 +279,18 @@ def build(model: YasimModel, solution: Solution, configuration: str = "approach"
     inertia_b = mm.inertia * flip[:, None] * flip[None, :]
     sm = summary(st, numbers, configuration, mass=mm)
     area = xp.where(sm.wing.area > 0, sm.wing.area, 1.0)
+    pr = propulsion(model)
     ac = Aircraft(masses=xp.reshape(mm.total, (1,)), mass_positions_b=cg_b[None],
-                  surfaces=stack, control_map=control_map(model, numbers, configuration,
-                                                          solution),
+                  surfaces=stack,
+                  control_map=control_map(model, numbers,
+                                          configuration if held is None else held, solution,
+                                          channels=channels),
                   inertia_offset_b=inertia_b, reference_area=area,
                   reference_chord=sm.wing.mac_length, reference_span=sm.wing.span,
-                  mass_names=("yasim",), surface_names=surface_names(model))
+                  mass_names=("yasim",), surface_names=surface_names(model),
+                  propellers=pr.propellers, engines=pr.engines, jets=pr.jets,
+                  thrusters=pr.thrusters, propeller_names=pr.propeller_names,
+                  jet_names=pr.jet_names, thruster_names=pr.thruster_names)
     return ac
 
 

@@ -172,6 +172,8 @@ class Thruster:
       ``("legacy", row)`` (the propeller's own ``eng-power``), or None;
     - `given`: the optional attributes given (those without a default, e.g.
       ``takeoff-power``, ``max-rpm``; their number is 0 when absent).
+    - `flags`: the boolean attributes that are true, of the element and its engine
+      (``contra``, ``manual-pitch``, ``supercharger``).
     """
 
     kind: str
@@ -182,6 +184,7 @@ class Thruster:
     dir: bool = False
     engine: tuple[str, int] | None = None
     given: tuple[str, ...] = ()
+    flags: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -700,7 +703,8 @@ class _Walk:
         idx = len(self.rows[table])
         self.rows[table].append(row)
         t = dict(kind=el.tag, row=idx, owner=f"{el.tag}[{idx}]", line=el.line,
-                 actionpt=False, dir=False, engine=None, given=given, el=el)
+                 actionpt=False, dir=False, engine=None, given=given, el=el,
+                 flags=tuple(k for k in ("contra", "manual-pitch") if a.get(k)))
         if el.tag == "propeller" and a.get("eng-power") is not None:
             if a.get("eng-rpm") is None:
                 self.fail(el, "missing attribute eng-rpm (required with eng-power)")
@@ -742,6 +746,8 @@ class _Walk:
         row = {k: (a[k] if a.get(k) is not None else 0.0) for k in keys}
         self.rows[table].append(row)
         t["engine"] = (el.tag, len(self.rows[table]) - 1)
+        if a.get("supercharger"):
+            t["flags"] += ("supercharger",)
         t.setdefault("engine_given", []).append(
             tuple(k for k in keys if a.get(k) is not None and _is_optional(el.tag, k)))
 
@@ -996,7 +1002,7 @@ def _build(root: Element) -> tuple[Structure, Numbers, list[str]]:
                              "<piston-engine>, <turbine-engine> or <electric-engine> after "
                              "it, or eng-power and eng-rpm on it)")
         thrusters.append(Thruster(t["kind"], t["row"], t["owner"], t["line"], t["actionpt"],
-                                  t["dir"], t["engine"], given))
+                                  t["dir"], t["engine"], given, t["flags"]))
     structure = Structure(
         source=root.source, version=w.version, version_string=w.version_string,
         solver_mode=w.solver_mode, wings=tuple(wings), sections=tuple(sections),
