@@ -345,7 +345,8 @@ def cmd_fit(args) -> int:
     print(result.table(dict(truth) if isinstance(truth, dict) else None))
     print(f"status: {result.status} ({result.message}); loss {result.loss_history[0]:.6g} "
           f"-> {result.loss_history[-1]:.6g}")
-    from ._rollout.health import describe_status, flight_status  # --- health per flight ---
+    from ._rollout.health import describe_status  # --- health per flight ---
+    from ._rollout.simulate import flight_status
 
     health, _ = describe_status(flight_status(result.aircraft, flights, dt=args.dt),
                                 label="flight")

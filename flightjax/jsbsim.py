@@ -9,3 +9,5 @@ from ._io.jsbsim import record as record
 from ._io.jsbsim import record_phugoid as record_phugoid
 from ._io.jsbsim import steps_per_second as steps_per_second
 from ._io.jsbsim import trim_point as trim_point
+
+__all__ = ["SIGNS", "JSBSimTrimError", "record", "record_phugoid", "steps_per_second", "trim_point"]

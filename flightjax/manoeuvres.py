@@ -12,3 +12,6 @@ from ._identification.manoeuvres import ramp as ramp
 from ._identification.manoeuvres import stall_entry as stall_entry
 from ._identification.manoeuvres import step as step
 from ._identification.manoeuvres import throttle_step as throttle_step
+
+__all__ = ["CHANNEL_RANGES", "Manoeuvre", "Pulse", "Ramp", "doublet", "input_3211", "pulse",
+           "ramp", "stall_entry", "step", "throttle_step"]

@@ -13,3 +13,7 @@ from ._physics.rotations import quat_normalize as quat_normalize
 from ._physics.rotations import quat_rotate as quat_rotate
 from ._physics.rotations import quat_to_euler as quat_to_euler
 from ._physics.rotations import quat_to_matrix as quat_to_matrix
+
+__all__ = ["axis_angle_matrix", "matrix_to_quat", "quat_conjugate", "quat_derivative",
+           "quat_from_euler", "quat_multiply", "quat_normalize", "quat_rotate",
+           "quat_to_euler", "quat_to_matrix"]

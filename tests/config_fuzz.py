@@ -27,6 +27,7 @@ import numpy as np
 import flightjax as fj
 from flightjax._io.config import build_aircraft, parse_config
 from flightjax._io.flight_files import csv_string
+from flightjax._physics.controls import SURFACE_CHANNELS
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 BASES = {p.stem: (ROOT / "configs" / f"{p.stem}.toml").read_bytes()
@@ -186,7 +187,7 @@ def valid_config(d: Draw) -> dict:
             a, b = sorted([d.float(0.0, 1.0), d.float(0.0, 1.0)])
             if b - a < 1e-3:
                 a, b = 0.0, 1.0
-            w["control"].append({"channel": d.choice(fj.Controls.SURFACE_CHANNELS),
+            w["control"].append({"channel": d.choice(SURFACE_CHANNELS),
                                  "span_start": a, "span_end": b,
                                  "gain_deg": d.float(-30.0, 30.0)})
         doc["wing"].append(w)
@@ -209,7 +210,7 @@ def valid_config(d: Draw) -> dict:
         srf["stall_alpha_deg" if deg else "stall_alpha"] = alpha
         srf["stall_width_deg" if deg else "stall_width"] = width
         srf["control"] = []
-        for ch in sorted({d.choice(fj.Controls.SURFACE_CHANNELS) for _ in range(d.int(0, 2))}):
+        for ch in sorted({d.choice(SURFACE_CHANNELS) for _ in range(d.int(0, 2))}):
             key = "gain_deg" if d.bool() else "gain"
             srf["control"].append({"channel": ch, key: d.float(-0.5, 0.5) * (
                 180 / math.pi if key == "gain_deg" else 1.0)})
@@ -252,7 +253,7 @@ def valid_config(d: Draw) -> dict:
     doc["control"] = []
     for _ in range(d.int(0, 2) if targets else 0):
         doc["control"].append({"surface": d.choice(targets),
-                               "channel": d.choice(fj.Controls.SURFACE_CHANNELS),
+                               "channel": d.choice(SURFACE_CHANNELS),
                                "gain_deg": d.float(-20.0, 20.0)})
     for key in ("wing", "surface", "propeller", "control"):
         if not doc[key]:

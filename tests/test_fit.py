@@ -131,7 +131,7 @@ def test_cruise_only_flight_says_stall_parameters_are_not_identifiable(c172):
         res = fit(ac, cruise, SELECT, theta0=OFF, weights=WEIGHTS)
     said = [str(w.message) for w in caught if w.category is IdentifiabilityWarning]
     assert any("wing*.stall_peak is not identifiable" in m for m in said), said
-    assert res.warnings == said
+    assert list(res.warnings) == said
     i = res.names.index("wing*.stall_peak")
     assert not res.identifiable[i]
     # cz and the stall peak trade off before the stall: only their product is seen

@@ -229,14 +229,15 @@ def test_polar_batch_equals_polar_and_does_not_retrace_for_new_values():
     alpha = jnp.radians(jnp.linspace(-10.0, 30.0, 21))
     cg = ac.mass_properties().cg_b
     fj.polar_batch(s, alpha, cg_b=cg, ref_area=2.0)
-    n = eqx.debug.get_num_traces(_polar_traced)
     cg5 = cg + jnp.linspace(-0.1, 0.1, 5)[:, None] * jnp.array([1.0, 0.0, 0.0])
     for kw in (dict(cg_b=cg, ref_area=3.0), dict(cg_b=cg5, ref_area=3.0)):
+        n = eqx.debug.get_num_traces(_polar_traced)
         pb = fj.polar_batch(s, alpha + 0.01, 0.05, **kw)
+        # new values retrace nothing; a per-config cg_b (new shapes) is one new trace
+        assert eqx.debug.get_num_traces(_polar_traced) == n + (kw["cg_b"] is cg5)
         p1 = fj.polar(s, alpha + 0.01, 0.05, batch_ndim=1, **kw)
         for k in ("CL", "CD", "Cm", "CY", "Cl", "Cn"):
             np.testing.assert_allclose(getattr(pb, k), getattr(p1, k), rtol=1e-12, atol=1e-14)
-    assert eqx.debug.get_num_traces(_polar_traced) == n + 1  # only for the per-config cg_b
     with pytest.raises(fj.InputError, match="ref_area: must be > 0"):
         fj.polar_batch(s, alpha, ref_area=-1.0)
     with pytest.raises(fj.InputError, match="alpha"):
@@ -333,7 +334,8 @@ _SHARDED = textwrap.dedent("""
     # partitioner) equals the single-device solver to rounding, and really is partitioned
     import re
     from flightjax import manoeuvres as mn
-    from flightjax._identification.fit import _sharded, fit, lm_solve, make_problem
+    from flightjax._identification.fit import fit, lm_solve, make_problem
+    from flightjax._identification.problem import sharded as _sharded
     from flightjax._identification.twin import synthetic_flight
     d = synthetic_flight(ac, r.state, r.controls, mn.input_3211("elevator", 0.1, 1.0, 0.7),
                          6.0, 0.02, key=jax.random.PRNGKey(3))

@@ -40,21 +40,21 @@ class _Stop(Exception):
 
 def test_resumed_fit_is_bit_identical(glider_flight, tmp_path):
     start, data = glider_flight
-    kw = dict(method="equation_error", steps=30)
+    kw = dict(method="equation_error", steps=30, iterations_per_call=2)
     full = fj.fit(start, [data], SELECT, **kw)
-    ck = FitCheckpointer(tmp_path / "fit.npz", "problem", every=5)
+    ck = FitCheckpointer(tmp_path / "fit.npz", "problem", every=2)
 
-    assert len(full.loss_history) > 6  # the fit goes on after the interruption below
+    assert len(full.loss_history) > 3  # the fit goes on after the interruption below
 
-    def stop_at_5(state):
+    def stop_at_2(state):
         ck(state)
-        if state["iteration"] >= 5:
+        if state["iteration"] >= 2:
             raise _Stop
 
     with pytest.raises(_Stop):
-        fj.fit(start, [data], SELECT, checkpoint=stop_at_5, **kw)
+        fj.fit(start, [data], SELECT, checkpoint=stop_at_2, **kw)
     state = ck.load()
-    assert state["iteration"] == 5
+    assert state["iteration"] == 2
     resumed = fj.fit(start, [data], SELECT, resume=state, **kw)
     assert resumed.loss_history == full.loss_history
     np.testing.assert_array_equal(resumed.theta, full.theta)

@@ -86,9 +86,11 @@ class Modes(eqx.Module):
         return [(k, v) for k in _MODE_NAMES if (v := getattr(self, k)) is not None]
 
     def keys(self):
+        """The names of the modes found."""
         return [k for k, _ in self.items()]
 
     def values(self):
+        """The :class:`Mode` s found."""
         return [v for _, v in self.items()]
 
     def __getitem__(self, name: str) -> Mode:

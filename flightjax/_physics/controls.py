@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-from typing import ClassVar
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -31,9 +30,6 @@ class Controls(eqx.Module):
       each propeller's configured target".
     - `prop_feather`: 0 (normal) .. 1 (feathered) for variable-pitch propellers.
     """
-
-    #: The surface control channels, in the order of ``Surface.control_gain``.
-    SURFACE_CHANNELS: ClassVar[tuple[str, ...]] = SURFACE_CHANNELS
 
     throttle: jnp.ndarray = eqx.field(converter=jnp.asarray, default=0.0)
     elevator: jnp.ndarray = eqx.field(converter=jnp.asarray, default=0.0)
