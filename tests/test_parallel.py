@@ -455,6 +455,11 @@ def test_import_leaves_jax_config_and_devices_as_they_were(env):
     # JAX started before the call, with the count asked for: nothing to do, no error
     ({}, "import flightjax as fj, jax; jax.numpy.ones(1).block_until_ready(); "
          "fj.configure_cpu_devices(1)", "1"),
+    # JAX started before the call, no count asked for (one per core is a preference):
+    # JAX's count is kept, no error (the CLI's main() run inside a program that has
+    # started JAX)
+    ({}, "import flightjax as fj, jax; jax.numpy.ones(1).block_until_ready(); "
+         "assert fj.configure_cpu_devices() == 1", "1"),
 ])
 def test_every_documented_way_to_pick_cpu_devices(env, code, expect):
     out = _fresh_interpreter(env, code + "; print(len(jax.devices()))")
@@ -494,6 +499,11 @@ def test_flightjax_cpu_devices_environment_variable_errors(monkeypatch):
     assert fj.configure_cpu_devices(have) == have
     with pytest.raises(fj.InputError, match="before any JAX computation"):
         fj.configure_cpu_devices(have + 1)
+    monkeypatch.setenv("FLIGHTJAX_CPU_DEVICES", str(have + 1))  # asked through the env
+    with pytest.raises(fj.InputError, match="before any JAX computation"):
+        fj.configure_cpu_devices()
+    monkeypatch.delenv("FLIGHTJAX_CPU_DEVICES")
+    assert fj.configure_cpu_devices() == have  # not asked: JAX's count kept
 
 
 _MULTIPROCESS = textwrap.dedent("""

@@ -6,7 +6,6 @@ import pathlib
 import signal
 import subprocess
 import sys
-import time
 
 import equinox as eqx
 import jax
@@ -65,6 +64,23 @@ def test_resumed_fit_is_bit_identical(glider_flight, tmp_path):
                optimizer="adam", steps=10)
 
 
+# run as ``python -c _KILL_AFTER_CHECKPOINT TARGET fit ...``: the flightjax CLI, whose
+# checkpoint writer SIGKILLs the process once it has saved an iteration >= TARGET
+_KILL_AFTER_CHECKPOINT = """
+import os, signal, sys
+from flightjax._identification import checkpoint
+from flightjax._cli import main
+target = int(sys.argv.pop(1))
+write = checkpoint.FitCheckpointer.__call__
+def write_then_kill(self, state):
+    write(self, state)
+    if os.path.exists(self.path) and checkpoint.load_checkpoint(self.path).iteration >= target:
+        os.kill(os.getpid(), signal.SIGKILL)
+checkpoint.FitCheckpointer.__call__ = write_then_kill
+sys.exit(main(sys.argv[1:]))
+"""
+
+
 def _iteration(path):
     try:
         return load_checkpoint(path).iteration
@@ -99,16 +115,13 @@ def test_cli_fit_survives_kills_and_reaches_the_uninterrupted_result(glider_flig
     assert ref.returncode == 0, ref.stderr
     kills = 0
     for target in (100, 250):
-        proc = subprocess.Popen(command("ck.npz", "out.toml"), cwd=tmp_path, env=env,
-                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        deadline = time.monotonic() + 600
-        while (_iteration(tmp_path / "ck.npz") or 0) < target:
-            assert proc.poll() is None, "the fit finished before it could be killed"
-            assert time.monotonic() < deadline
-            time.sleep(0.002)
-        proc.send_signal(signal.SIGKILL)
-        proc.wait(timeout=60)
-        assert proc.returncode == -signal.SIGKILL
+        # SIGKILL right after the first checkpoint at or past the target: the child kills
+        # itself from inside the checkpoint writer, so the kill lands mid-run on any
+        # machine, however fast (polling the file from here raced a fast fit to its end)
+        proc = subprocess.run([sys.executable, "-c", _KILL_AFTER_CHECKPOINT, str(target)]
+                              + command("ck.npz", "out.toml")[3:], cwd=tmp_path, env=env,
+                              capture_output=True, text=True, timeout=600)
+        assert proc.returncode == -signal.SIGKILL, proc.stderr
         kills += 1
         it = _iteration(tmp_path / "ck.npz")
         assert target <= it < 400

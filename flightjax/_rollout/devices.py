@@ -57,9 +57,12 @@ def configure_cpu_devices(n: int | None = None) -> int | None:
 
     **Returns:** the number of CPU devices JAX will use, or None where it was left as the
     user chose. If JAX has already started, this changes nothing: it returns the count JAX
-    has when that is `n`, and raises :class:`flightjax.InputError` otherwise (the count can
-    only be chosen before JAX starts).
+    has when that is the one asked for, or when none was asked for (no `n`, no
+    ``FLIGHTJAX_CPU_DEVICES``: one per core is only a preference), and raises
+    :class:`flightjax.InputError` otherwise (the count can only be chosen before JAX
+    starts).
     """
+    asked = n is not None
     if n is None:
         env = os.environ.get("FLIGHTJAX_CPU_DEVICES", "").strip()
         if not env:
@@ -67,6 +70,7 @@ def configure_cpu_devices(n: int | None = None) -> int | None:
                 return None
             n = usable_cores()
         else:
+            asked = True
             try:
                 n = int(env)
             except ValueError:
@@ -80,7 +84,7 @@ def configure_cpu_devices(n: int | None = None) -> int | None:
         jax.config.update("jax_num_cpu_devices", n)
     except RuntimeError:  # JAX has started: its device count is fixed
         have = len(jax.devices("cpu"))
-        if have != n:
+        if have != n and asked:
             raise InputError(f"configure_cpu_devices: JAX has already started with {have} "
                              f"CPU device(s); call this (or set FLIGHTJAX_CPU_DEVICES={n} and "
                              "call it) before any JAX computation") from None
