@@ -227,14 +227,15 @@ def test_polar_batch_equals_polar_and_does_not_retrace_for_new_values():
     alpha = jnp.radians(jnp.linspace(-10.0, 30.0, 21))
     cg = ac.mass_properties().cg_b
     fj.polar_batch(s, alpha, cg_b=cg, ref_area=2.0)
-    n = eqx.debug.get_num_traces(_polar_traced)
     cg5 = cg + jnp.linspace(-0.1, 0.1, 5)[:, None] * jnp.array([1.0, 0.0, 0.0])
     for kw in (dict(cg_b=cg, ref_area=3.0), dict(cg_b=cg5, ref_area=3.0)):
+        n = eqx.debug.get_num_traces(_polar_traced)
         pb = fj.polar_batch(s, alpha + 0.01, 0.05, **kw)
+        # new values retrace nothing; a per-config cg_b (new shapes) is one new trace
+        assert eqx.debug.get_num_traces(_polar_traced) == n + (kw["cg_b"] is cg5)
         p1 = fj.polar(s, alpha + 0.01, 0.05, batch_ndim=1, **kw)
         for k in ("CL", "CD", "Cm", "CY", "Cl", "Cn"):
             np.testing.assert_allclose(getattr(pb, k), getattr(p1, k), rtol=1e-12, atol=1e-14)
-    assert eqx.debug.get_num_traces(_polar_traced) == n + 1  # only for the per-config cg_b
     with pytest.raises(fj.InputError, match="ref_area: must be > 0"):
         fj.polar_batch(s, alpha, ref_area=-1.0)
     with pytest.raises(fj.InputError, match="alpha"):
@@ -331,7 +332,8 @@ _SHARDED = textwrap.dedent("""
     # partitioner) equals the single-device solver to rounding, and really is partitioned
     import re
     from flightjax import manoeuvres as mn
-    from flightjax._identification.fit import _sharded, fit, lm_solve, make_problem
+    from flightjax._identification.fit import fit, lm_solve, make_problem
+    from flightjax._identification.problem import sharded as _sharded
     from flightjax._identification.twin import synthetic_flight
     d = synthetic_flight(ac, r.state, r.controls, mn.input_3211("elevator", 0.1, 1.0, 0.7),
                          6.0, 0.02, key=jax.random.PRNGKey(3))
@@ -451,6 +453,11 @@ def test_import_leaves_jax_config_and_devices_as_they_were(env):
     # JAX started before the call, with the count asked for: nothing to do, no error
     ({}, "import flightjax as fj, jax; jax.numpy.ones(1).block_until_ready(); "
          "fj.configure_cpu_devices(1)", "1"),
+    # JAX started before the call, no count asked for (one per core is a preference):
+    # JAX's count is kept, no error (the CLI's main() run inside a program that has
+    # started JAX)
+    ({}, "import flightjax as fj, jax; jax.numpy.ones(1).block_until_ready(); "
+         "assert fj.configure_cpu_devices() == 1", "1"),
 ])
 def test_every_documented_way_to_pick_cpu_devices(env, code, expect):
     out = _fresh_interpreter(env, code + "; print(len(jax.devices()))")
@@ -490,6 +497,11 @@ def test_flightjax_cpu_devices_environment_variable_errors(monkeypatch):
     assert fj.configure_cpu_devices(have) == have
     with pytest.raises(fj.InputError, match="before any JAX computation"):
         fj.configure_cpu_devices(have + 1)
+    monkeypatch.setenv("FLIGHTJAX_CPU_DEVICES", str(have + 1))  # asked through the env
+    with pytest.raises(fj.InputError, match="before any JAX computation"):
+        fj.configure_cpu_devices()
+    monkeypatch.delenv("FLIGHTJAX_CPU_DEVICES")
+    assert fj.configure_cpu_devices() == have  # not asked: JAX's count kept
 
 
 _MULTIPROCESS = textwrap.dedent("""
