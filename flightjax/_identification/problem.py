@@ -37,7 +37,7 @@ from .._physics.controls import Controls
 from .._physics.derivative import state_derivative
 from .._physics.rotations import quat_multiply, quat_to_matrix
 from .._physics.state import State
-from .._rollout.simulate import simulate
+from .._rollout.simulate import simulate_looped
 from .._validation import InputError
 from .parameters import Param, ParameterSpace
 from .preprocessing import savgol_derivative, savgol_smooth
@@ -260,7 +260,7 @@ def _residual_functions(space: ParameterSpace, method, dt, L, sig):
             s0 = State(a["p_w"][0] + local[0:3], a["v_w"][0] + local[3:6],
                        q0 / jnp.linalg.norm(q0), a["omega_b"][0] + local[9:12],
                        a["prop_omega"][0] + local[12:], jnp.zeros(n_prop, local.dtype))
-            traj = simulate(ac, s0, dt, L, controls=_controls_at(a["u"][:-1]))
+            traj = simulate_looped(ac, s0, dt, L, controls=_controls_at(a["u"][:-1]))
             q_meas, q_sim = a["q_wb"][1:], traj.q_wb[1:]
             sign = jnp.sign(jnp.sum(q_sim * q_meas, axis=-1, keepdims=True))
             parts = [local / init_sigma,

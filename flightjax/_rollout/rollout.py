@@ -45,7 +45,7 @@ def _finite_lanes(tree, n_lanes: int):
 @eqx.debug.assert_max_traces(max_traces=None)  # counts traces: eqx.debug.get_num_traces
 def rollout(prep: dk.Prepared, y0: State, dt, ctrl, wind, *, n_lanes: int, n_steps: int,
             save_every: int = 1, checkpoint_every: int | None = None,
-            envelope: Envelope | None = None):
+            envelope: Envelope | None = None, unroll_stages: bool = True):
     """Roll `y0` forward `n_steps` RK4 steps of `dt`, renormalising the attitude each step.
 
     **Arguments:**
@@ -59,6 +59,9 @@ def rollout(prep: dk.Prepared, y0: State, dt, ctrl, wind, *, n_lanes: int, n_ste
       holds every `save_every`-th state.
     - `checkpoint_every`: None, or rematerialise the reverse pass in segments of this many
       steps (memory ``n_steps / K + K`` instead of ``n_steps``).
+    - `unroll_stages`: static; one aircraft (`n_lanes` 0) writes out RK4's four stages
+      (the faster forward rollout), False loops over them (a program about 4 times
+      smaller: the fits, whose Jacobians otherwise compile 2.6 times longer).
     - `envelope`: None, or an :class:`Envelope`: then each step's tangents are masked where
       its output is not finite, a lane that diverges is held at its last finite state,
       and a :class:`SimStatus` (lane-shaped leaves) is returned too.
@@ -98,11 +101,15 @@ def rollout(prep: dk.Prepared, y0: State, dt, ctrl, wind, *, n_lanes: int, n_ste
         def f(y):
             return dk.derivative(prep, y, (c[0], c[5], c[6]), w, fr)
 
-        if not n_lanes:
+        if not n_lanes and unroll_stages:
             # one aircraft (its surfaces are the only lanes): the unrolled stages ran
             # faster than a loop over them (1.05e5 vs 8.6e4 steps/s, benchmarks/run.py
-            # forward section at batch 1, A/B on 2026-12-13)
+            # forward section at batch 1, A/B on 2026-12-13), but compile longer: a fit's
+            # jacfwd of 4 s segments compiled in 39 s unrolled, 15 s looped (its solve
+            # ran 0.25 s and 0.22 s; benchmarks/compare_revisions.py, 2026-12-16)
             return dk.renormalize(rk4_step(f, y, dt))
+        if not n_lanes:
+            return dk.renormalize(rk4_step_looped(f, y, dt))
         return dk.renormalize(rk4_step_looped(f, y, dt, remat=True))
 
     args = (prep, ctrl, wind, dt)

@@ -51,13 +51,13 @@ def rollout_inputs(aircraft: Aircraft, state0: State, dt, n_steps: int,
     return dt, ctrl, wind
 
 
-def _simulate_impl(aircraft, state0, dt, ctrl, wind, n_steps, envelope):
+def _simulate_impl(aircraft, state0, dt, ctrl, wind, n_steps, envelope, unroll_stages=True):
     prep = dk.prepare(aircraft, one=jnp.ones((), state0.v_w.dtype))
     return rollout(prep, state0, dt, ctrl, wind, n_lanes=0, n_steps=n_steps,
-                   envelope=envelope)
+                   envelope=envelope, unroll_stages=unroll_stages)
 
 
-_simulate = jax.jit(_simulate_impl, static_argnames=("n_steps",))
+_simulate = jax.jit(_simulate_impl, static_argnames=("n_steps", "unroll_stages"))
 
 
 def simulate(aircraft: Aircraft, state0: State, dt, n_steps: int,
@@ -86,6 +86,15 @@ def simulate(aircraft: Aircraft, state0: State, dt, n_steps: int,
     """
     dt, ctrl, wind = rollout_inputs(aircraft, state0, dt, n_steps, controls, wind_w)
     return _simulate(aircraft, state0, dt, ctrl, wind, n_steps=n_steps, envelope=None)
+
+
+def simulate_looped(aircraft: Aircraft, state0: State, dt, n_steps: int,
+                    controls: Controls | None = None, wind_w=None) -> State:
+    """:func:`simulate` with RK4's stages in a loop (a smaller program: the fits use it,
+    whose Jacobians compile 2.6 times faster so; the same values to rounding)."""
+    dt, ctrl, wind = rollout_inputs(aircraft, state0, dt, n_steps, controls, wind_w)
+    return _simulate(aircraft, state0, dt, ctrl, wind, n_steps=n_steps, envelope=None,
+                     unroll_stages=False)
 
 
 def simulate_step(aircraft: Aircraft, state: State, dt, controls: Controls | None = None,

@@ -1,0 +1,143 @@
+"""The one physics kernel against the test oracle (``tests/oracle.py``, the readable
+one-element formulation), in float64: for one aircraft and for batches of shared and
+per-aircraft coefficients, in value and in both autodiff modes; and forward-mode autodiff
+(``jax.jvp``, ``jax.jacfwd``) through :func:`flightjax.simulate_batch`.
+
+Tolerances: the kernel and the oracle are different programs (components-first sums and
+hand-written products against ``@`` and ``vmap``): they agree to a few ulps per operation,
+~1e-14 of each channel's scale after the ~100 operations of a derivative; 1e-12 leaves two
+orders of margin and still fails on any wrong term.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import flightjax as fj
+from flightjax._physics import derivative as bk
+
+from . import oracle
+from .test_parallel import RTOL, _assert_close, _config, _controls, _fleet, _states, _with_governor
+
+FIELDS = ("p_w", "v_w", "q_wb", "omega_b", "prop_omega", "prop_pitch")
+
+
+def _kernel_one(ac, s, c, w):
+    return fj.state_derivative(ac, ac.mass_properties(), s, c, w)
+
+
+def _oracle_one(ac, s, c, w):
+    return oracle.state_derivative(ac, ac.mass_properties(), s, c, w)
+
+
+@pytest.mark.parametrize("name", ["c172", "glider", "uav"])
+def test_one_aircraft_equals_the_oracle_in_value_and_both_modes(name):
+    rng = np.random.default_rng(11)
+    ac = _with_governor(_config(name))
+    B = 24
+    states = _states(ac, B, rng)
+    c = jax.tree.map(lambda x: x[:, 0], _controls(B, rng))
+    wind = jnp.asarray(rng.normal(size=(B, 3)) * 5.0)
+    kern = jax.jit(jax.vmap(_kernel_one, in_axes=(None, 0, 0, 0)))
+    orac = jax.jit(jax.vmap(_oracle_one, in_axes=(None, 0, 0, 0)))
+    _assert_close(kern(ac, states, c, wind), orac(ac, states, c, wind), what=name)
+
+    # both modes: the tangent along a random direction of the state and of every surface
+    # coefficient (jvp), and the gradient of a random projection (vjp), for each state
+    ds = jax.tree.map(lambda x: jnp.asarray(rng.normal(size=x.shape)), states)
+    dac = jax.tree.map(lambda x: jnp.asarray(rng.normal(size=x.shape)) * 0.01 * (1 + abs(x)),
+                       eqx.filter(ac, eqx.is_inexact_array))
+    proj = jax.tree.map(lambda x: jnp.asarray(rng.normal(size=x.shape)), states)
+
+    def tangent(f):
+        def one(s, ci, w, d_s):
+            return jax.jvp(lambda a, s: f(a, s, ci, w), (ac, s), (dac, d_s))[1]
+        return jax.jit(jax.vmap(one))(states, c, wind, ds)
+
+    _assert_close(tangent(_kernel_one), tangent(_oracle_one), what=f"{name} jvp")
+
+    def cotangent(f):
+        def one(s, ci, w, p):
+            def scalar(a, s):
+                d = f(a, s, ci, w)
+                return sum(jnp.sum(getattr(d, k) * getattr(p, k)) for k in FIELDS)
+            g_a, g_s = jax.grad(scalar, argnums=(0, 1))(ac, s)
+            return g_a.surfaces.c0, g_s
+        return jax.jit(jax.vmap(one))(states, c, wind, proj)
+
+    (gk_c0, gk_s), (go_c0, go_s) = cotangent(_kernel_one), cotangent(_oracle_one)
+    _assert_close(gk_s, go_s, what=f"{name} vjp state")
+    np.testing.assert_allclose(gk_c0, go_c0, rtol=RTOL,
+                               atol=RTOL * float(np.max(np.abs(go_c0))))
+
+
+@pytest.mark.parametrize("fleet", [False, True])
+def test_batched_kernel_equals_the_oracle_in_value_and_both_modes(fleet):
+    """The kernel in the batch layout (lanes last; the aircraft shared or per aircraft)
+    against ``vmap`` of the oracle, in value, jvp and vjp with respect to the states."""
+    rng = np.random.default_rng(12)
+    ac = _with_governor(_config("c172"))
+    B = 16
+    acs = _fleet(ac, B, rng) if fleet else ac
+    states = _states(ac, B, rng)
+    c = jax.tree.map(lambda x: x[:, 0], _controls(B, rng))
+    wind = jnp.asarray(rng.normal(size=(B, 3)) * 5.0)
+    ref = jax.vmap(_oracle_one, in_axes=(0 if fleet else None, 0, 0, 0))
+
+    def batched(acs, states):
+        prep = bk.prepare(acs, 1, fleet)
+        fr = bk.frames(prep, jnp.stack([c.elevator, c.aileron, c.rudder, c.flaps]))
+        d = bk.derivative(prep, bk.to_lanes(states, 1),
+                          (c.throttle, c.prop_speed_target, c.prop_feather), wind.T, fr)
+        return jax.tree.map(lambda x: jnp.moveaxis(x, -1, 0), d)
+
+    _assert_close(jax.jit(batched)(acs, states), jax.jit(ref)(acs, states, c, wind),
+                  what="value")
+    ds = jax.tree.map(lambda x: jnp.asarray(rng.normal(size=x.shape)), states)
+    t_k = jax.jit(lambda s, d: jax.jvp(lambda s: batched(acs, s), (s,), (d,))[1])(states, ds)
+    t_o = jax.jit(lambda s, d: jax.jvp(lambda s: ref(acs, s, c, wind), (s,), (d,))[1])(
+        states, ds)
+    _assert_close(t_k, t_o, what="jvp")
+    proj = jax.tree.map(lambda x: jnp.asarray(rng.normal(size=x.shape)), states)
+
+    def grad_of(f):
+        def scalar(s):
+            d = f(s)
+            return sum(jnp.sum(getattr(d, k) * getattr(proj, k)) for k in FIELDS)
+        return jax.jit(jax.grad(scalar))(states)
+
+    _assert_close(grad_of(lambda s: batched(acs, s)), grad_of(lambda s: ref(acs, s, c, wind)),
+                  what="vjp")
+
+
+def test_forward_mode_through_simulate_batch_matches_grad_and_finite_differences():
+    """``jax.jvp`` and ``jax.jacfwd`` through :func:`flightjax.simulate_batch` (a shared
+    C172-like aircraft, constant controls, 4 aircraft) equal ``jax.grad`` and central
+    differences of the final altitudes with respect to the wing's c0 scale."""
+    ac = _config("c172")
+    r = fj.trim(ac, 55.0, 1000.0)
+    B, n, dt = 4, 40, 0.01
+    dv = jnp.asarray(np.random.default_rng(3).normal(size=(B, 3)))
+    states = jax.vmap(lambda d: eqx.tree_at(lambda s: s.v_w, r.state, r.state.v_w + d))(dv)
+
+    def heights(k):
+        a = eqx.tree_at(lambda a: a.surfaces.c0, ac, ac.surfaces.c0 * k)
+        return -fj.simulate_batch(a, states, dt, n, controls=r.controls,
+                                  devices=1).p_w[:, -1, 2]
+
+    _, t = jax.jvp(heights, (1.0,), (1.0,))
+    jf = jax.jacfwd(heights)(1.0)
+    jr = jax.jacrev(heights)(1.0)
+    g0 = jax.grad(lambda k: heights(k)[0])(1.0)
+    h = 1e-5
+    fd = (heights(1.0 + h) - heights(1.0 - h)) / (2 * h)
+    np.testing.assert_allclose(t, jf, rtol=1e-12)
+    np.testing.assert_allclose(jf, jr, rtol=1e-10)
+    np.testing.assert_allclose(jf[0], g0, rtol=1e-10)
+    # central differences: O(h^2) truncation and ~1e-16 |height| / h rounding (~1e-8)
+    np.testing.assert_allclose(jf, fd, rtol=1e-5, atol=1e-6)
+    assert np.all(np.abs(np.asarray(jf)) > 1e-3)
