@@ -1,6 +1,6 @@
 """flightjax's YASim import against FlightGear's own `yasim` tool, aircraft by aircraft.
 
-    python benchmarks/yasim_compare.py [--corpus ../shared/yasim] [--tool PATH] [--out FILE]
+    python benchmarks/yasim_compare.py [--corpus DIR] [--tool PATH] [--out FILE]
 
 For each aircraft of the corpus (18 YASim files with the outputs of FlightGear 2020.3.16's
 tools) it plugs the tool's printed solution into `flightjax.yasim.load`, then compares:
@@ -8,12 +8,12 @@ tools) it plugs the tool's printed solution into `flightjax.yasim.load`, then co
 - `-m`: every point mass (position mm, mass %), against the stored output;
 - `-g` lift and drag (g) at 5000 m / 100 kt in the three configurations (stored), and at
   1000 m / 80 kt and 8000 m / 160 kt (the real tool run live: `--tool`, or
-  ../shared/yasim/get-yasim.sh's cache), split at 20 deg;
+  the corpus's get-yasim.sh cache), split at 20 deg;
 - `-d` drag (g) at 2000 m (stored) and 8000 m (live).
 
 It prints a table and writes docs/yasim-comparison.md (one row per aircraft, the largest
-differences, the conditions and the command). The corpus files are third-party: they are
-read from the corpus folder, never copied.
+differences, the conditions and the command). The corpus is the folder `shared/yasim`
+beside the clone (`--corpus`); its files are third-party: read there, never copied.
 """
 
 from __future__ import annotations

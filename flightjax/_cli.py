@@ -244,8 +244,10 @@ def cmd_yasim(args) -> int:
     from . import yasim
     from .yasim import _tables
 
-    if args.x64:
-        jax.config.update("jax_enable_x64", True)
+    # the tables in float64: they match the tool's (float32) print to its last digit; a
+    # float32 run differs at 90 deg, where the sign of the tiny chordwise flow (cos of the
+    # float32 angle) decides several terms of the surface law
+    jax.config.update("jax_enable_x64", True)
     if args.mode == "m":
         model = yasim.parse(args.config)
         print(yasim.m_table(yasim.mass_model(model.structure, model.numbers, "approach")))
@@ -569,8 +571,16 @@ def main(argv=None) -> int:
         from ._io.cache import enable_compilation_cache
 
         enable_compilation_cache(args.cache_dir)
+    import warnings
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        # a program's warnings: one line naming the command, not the library's source line
+        print(f"flightjax {args.command}: {category.__name__}: {message}", file=sys.stderr)
+
     try:
-        return args.func(args)
+        with warnings.catch_warnings():
+            warnings.showwarning = show
+            return args.func(args)
     except OSError as e:  # a missing or unreadable file: a message, not a traceback
         print(f"flightjax {args.command}: {e}", file=sys.stderr)
         return 2

@@ -114,6 +114,8 @@ def _assemble(ac, alt, v_rel_b, q, omega_b, wind_w, prop_kind, pitch, controls, 
     state = fj.State(*(jnp.asarray(a, dtype) for a in (p_w, v_w, q, omega_b, prop_omega,
                                                          prop_pitch)))
     ctrl = fj.Controls(**{k: jnp.asarray(v, dtype) for k, v in controls.items()})
+    # every channel per state (the trims, spoilers, ... at 0), so the batch maps over all
+    ctrl = jax.tree.map(lambda x: jnp.broadcast_to(x, (n,)), ctrl)
     return state, ctrl, jnp.asarray(wind_w, dtype)
 
 

@@ -19,6 +19,7 @@ import pytest
 
 import flightjax as fj
 from flightjax._physics import derivative as bk
+from flightjax._physics.surface import YASIM_TERMS
 
 from . import oracle
 from .test_parallel import RTOL, _assert_close, _config, _controls, _fleet, _states, _with_governor
@@ -51,6 +52,13 @@ def test_one_aircraft_equals_the_oracle_in_value_and_both_modes(name):
     ds = jax.tree.map(lambda x: jnp.asarray(rng.normal(size=x.shape)), states)
     dac = jax.tree.map(lambda x: jnp.asarray(rng.normal(size=x.shape)) * 0.01 * (1 + abs(x)),
                        eqx.filter(ac, eqx.is_inexact_array))
+    # YASim's surface terms are not in the oracle (the note's law): no tangent along them
+    dac = eqx.tree_at(lambda a: [getattr(a.surfaces, k) for k in YASIM_TERMS], dac,
+                      [jnp.zeros_like(getattr(ac.surfaces, k)) for k in YASIM_TERMS])
+    if ac.propellers is not None:  # nor YASim's propeller fields (its law's, the gear)
+        extra = ("C_max", "gear_ratio", "manual_pitch")
+        dac = eqx.tree_at(lambda a: [getattr(a.propellers, k) for k in extra], dac,
+                          [jnp.zeros_like(getattr(ac.propellers, k)) for k in extra])
     proj = jax.tree.map(lambda x: jnp.asarray(rng.normal(size=x.shape)), states)
 
     def tangent(f):

@@ -9,7 +9,13 @@ import pytest
 from jax.test_util import check_grads
 
 import flightjax._physics.surface as surface_mod
-from flightjax._physics.surface import Surface, stall_factor, surface_force, surface_loads
+from flightjax._physics.surface import (
+    YASIM_TERMS,
+    Surface,
+    stall_factor,
+    surface_force,
+    surface_loads,
+)
 from flightjax._validation import InputError
 
 RTOL_REF = 1e-12  # library vs numpy reference, float64
@@ -127,7 +133,11 @@ def as_surface(p):
     """A batched Surface from the reference's parameter dict (bypassing __init__)."""
     one = Surface(np.zeros(3), np.eye(3), c0=1.0)
     fields = [p[k] for k in p]
-    return eqx.tree_at(lambda s: [getattr(s, k) for k in p], one, [jnp.asarray(x) for x in fields])
+    s = eqx.tree_at(lambda s: [getattr(s, k) for k in p], one, [jnp.asarray(x) for x in fields])
+    n = len(np.asarray(p["c0"]))
+    # YASim's terms (not in the reference's dict) at their neutral values, one per surface
+    return eqx.tree_at(lambda s: [getattr(s, k) for k in YASIM_TERMS], s,
+                       [jnp.full(n, v) for v in YASIM_TERMS.values()])
 
 
 _force_batch = jax.jit(jax.vmap(surface_force))
@@ -489,8 +499,9 @@ BAD_INPUTS = [
     ({"stall_alpha": (0.2, 0.2, 0, 0), "stall_width": (0.03, 0.0, 0, 0)},
      r"^wing_left\.stall_width\[1\]: must be > 0 where the stall angle is nonzero "
      r"\(stall width 0 with stall_alpha\[1\] = 0\.2\), got 0\.0$"),
-    ({"stall_peak": (-1.0, 1.0)}, r"^wing_left\.stall_peak\[0\]: must be > 0, got -1\.0$"),
-    ({"stall_peak": (1.5, 0.0)}, r"^wing_left\.stall_peak\[1\]: must be > 0, got 0\.0$"),
+    ({"stall_peak": (-1.0, 1.0)}, r"^wing_left\.stall_peak\[0\]: must be >= 0, got -1\.0$"),
+    ({"stall_peak": (1.5, 0.0)}, r"^wing_left\.stall_peak\[1\]: must be > 0 where a stall "
+                                 r"angle uses it \(the reverse flow cases\), got 0\.0$"),
     ({"cz0": float("nan")}, r"^wing_left\.cz0: must be finite, got nan$"),
     ({"stall_width": (0.1, 0.1)}, r"^wing_left\.stall_width: expected shape \(4,\), got \(2,\)$"),
 ]

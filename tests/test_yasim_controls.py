@@ -123,13 +123,16 @@ def test_channels_and_canonical_properties():
     assert fy.canonical_property("/controls/engines/engine[0]/throttle") == \
         fy.canonical_property("controls/engines/engine/throttle")
     ch = fy.channel_of("/controls/engines/engine[1]/propeller-pitch")
-    assert (ch.name, ch.sign, ch.engine) == ("propeller_pitch", 1.0, 1)
+    assert (ch.name, ch.sign, ch.engine) == ("pitch_command", 1.0, 1)
     assert fy.channel_of("/controls/engines/engine/throttle").engine == 0
     assert fy.channel_of("/controls/flight/elevator").sign == -1.0
     assert fy.channel_of("/controls/flight/elevator-trim").name == "elevator_trim"
-    for prop in ("/controls/gear/gear-down", "/sim/ai/recoil", "/controls/flight/elevator_in",
-                 "/controls/engines/engine[0]/magnetos"):
+    for prop in ("/controls/gear/gear-down", "/sim/ai/recoil", "/controls/flight/flaps_in"):
         assert fy.channel_of(prop) is None
+    # the filtered inputs the PA-24 and PA-28 map carry the pilot's channels
+    assert (fy.channel_of("/controls/flight/elevator_in").name,
+            fy.channel_of("/controls/flight/elevator_in").sign) == ("elevator", -1.0)
+    assert fy.channel_of("/controls/engines/engine[0]/magnetos").name == "magnetos"
     model = load_text(SYNTHETIC)
     ctl = model.structure.controls
     held = fy.configuration_values(ctl, model.numbers, "approach")
@@ -189,6 +192,6 @@ def test_flightgear_signs_against_flightjax_channels():
             component = moment[axis[ch.name.split("_")[0]]]
             assert component > 0.05 * np.abs(moment).max(), (path.stem, prop, moment)
             covered[ch.name] += 1
-    # elevator: 16 aircraft (pa24 and pa28 map an aircraft-specific elevator_in instead)
-    assert covered == {"elevator": 16, "elevator_trim": 18, "aileron": 16, "aileron_trim": 15,
+    # every aircraft (pa24 and pa28 through their filtered elevator_in and aileron_in)
+    assert covered == {"elevator": 18, "elevator_trim": 18, "aileron": 18, "aileron_trim": 15,
                        "rudder": 18, "rudder_trim": 18}

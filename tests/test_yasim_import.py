@@ -248,7 +248,8 @@ def test_warnings_name_what_flightjax_does_not_model_or_yasim_does_not_read():
     assert "<control-output> src0, src1, dst0, dst1 (line 157)" in f4u
     assert "<launchbar>" in "\n".join(load(_path("a4__a4f")).warnings)
     pa28 = "\n".join(load(_path("pa28-161__pa28-161")).warnings)
-    assert "/controls/flight/elevator_in" in pa28  # an aircraft-specific property: held
+    assert "/controls/gear/brake-left" in pa28  # not a flightjax channel: held
+    assert "/controls/flight/elevator_in" not in pa28  # the pilot's elevator (filtered)
 
 
 @needs_corpus

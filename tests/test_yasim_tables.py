@@ -1,5 +1,5 @@
 """What FlightGear's ``yasim`` tool prints, computed by flightjax from the imported aircraft
-(flightjax.yasim._tables), against the tool's stored outputs (../shared/yasim/out) and, where
+(flightjax.yasim._tables), against the tool's stored outputs (the corpus's `out/`) and, where
 the tool is installed, against the tool run live at other conditions.
 
 The tolerances are the issue's: lift and drag within 0.01 g from -15 to 20 deg and 0.05 g
@@ -121,9 +121,19 @@ def test_test_report_has_the_tools_lines():
     ref = stored(name, "test").splitlines()
     assert len(ours) == len(ref)
     for a, b in zip(ours, ref, strict=True):
-        if a.startswith("Iterations") or not a.strip():
-            continue
-        assert a.split(":")[0] == b.split(":")[0]
+        if ":" in b:  # a labelled line: the same label
+            assert a.split(":")[0] == b.split(":")[0], (a, b)
+        elif b.strip()[:1].isdigit() or b.strip()[:1] == "-":  # a row: its first column
+            assert a.split()[0] == b.split()[0], (a, b)
+        elif b.startswith("# "):  # "# cl_max 3.5777 at 17 deg": the words, the number close
+            wa, wb = a.split(), b.split()
+            assert wa[:2] + wa[3:] == wb[:2] + wb[3:], (a, b)
+            assert abs(float(wa[2]) - float(wb[2])) <= 0.01 * max(1.0, abs(float(wb[2])))
+        else:  # headers and blank lines as the tool's
+            assert a == b, (a, b)
+    table = slice(ref.index("aoa\tlift\tdrag") + 1, ref.index("aoa\tlift\tdrag") + 107)
+    assert_g_close(tool_rows("\n".join(ours[table])), tool_rows("\n".join(ref[table])),
+                   "-test table")
     for label in ("CG    ", "Wing MAC", "max thrust", "wing span", "wing area", "tail area",
                   "Drag Coefficient", "Lift Ratio"):
         a = next(x for x in ours if x.startswith(label))
@@ -139,7 +149,7 @@ def _live(tool, path, args, cwd):
 
 @pytest.mark.slow
 @pytest.mark.skipif(yasim_tool() is None,
-                    reason="FlightGear's yasim tool is not installed (../shared/yasim/"
+                    reason="FlightGear's yasim tool is not installed (the corpus's "
                            "get-yasim.sh, or FLIGHTJAX_YASIM_TOOL)")
 @needs_corpus
 @pytest.mark.parametrize("name", [n for n in NAMES if n.startswith(("pa28", "Citation", "dhc6",

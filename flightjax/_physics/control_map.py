@@ -112,7 +112,8 @@ class ControlMap(eqx.Module):
 
 def channel_values(channels: dict, cm: ControlMap, lanes: tuple = ()):
     """The property value each mapping reads, ``M`` arrays of lane shape: the scaled
-    channel (its engine's element for a per-engine channel) or the held value."""
+    channel (its engine's element for a per-engine channel) or the held value
+    (docs/model.md, equation 3.13)."""
     out = []
     for m, (name, idx) in enumerate(cm.channel):
         if not name:
@@ -126,7 +127,8 @@ def channel_values(channels: dict, cm: ControlMap, lanes: tuple = ()):
 
 
 def outputs(cm: ControlMap, channels: dict, lanes: tuple = ()):
-    """``(left, right)``: ``n_outputs`` lists of lane-shaped arrays (equation 3.13)."""
+    """``(left, right)``: ``n_outputs`` lists of lane-shaped arrays (docs/model.md,
+    equation 3.13)."""
     x = channel_values(channels, cm, lanes)
     zero = jnp.zeros(lanes, cm.src0.dtype)
     left, right = [zero] * cm.n_outputs, [zero] * cm.n_outputs
@@ -161,7 +163,7 @@ class _Parts(NamedTuple):
 def surface_actuators(cm: ControlMap, left, right, n_surfaces: int, lanes: tuple = ()):
     """The flap, slat, spoiler and incidence of every surface, each ``(n, *L)``, from the
     outputs (:func:`outputs`), clipped to each part's range (flaps [-1, 1], slats and
-    spoilers [0, 1], incidence to `incidence_range`)."""
+    spoilers [0, 1], incidence to `incidence_range`; docs/model.md, equation 3.13)."""
     zero = jnp.zeros(lanes, cm.src0.dtype)
     parts = {}
     for part in ("flap", "slat", "spoiler", "incidence"):

@@ -139,7 +139,8 @@ def prepare(aircraft: Aircraft, n_lanes: int = 0, batched: bool = False, one=Non
 
 
 class StepInputs(NamedTuple):
-    """What the controls do in one step (:func:`frames`), held over the step.
+    """What the controls do in one step (:func:`frames`), held over the step
+    (docs/model.md, equations 3.2 and 3.13).
 
     - `frames`: the deflected :class:`SurfaceFrames` (or None without surfaces).
     - `actuators`: the surfaces' moving parts (:class:`SurfaceActuators`), or None
@@ -166,7 +167,10 @@ def frames(prep: Prepared, channels: dict) -> StepInputs:
     # an engine control left None takes its default (docs/model.md, sections 4.7-4.8)
     channels = {**ENGINE_DEFAULTS, **{k: v for k, v in channels.items() if v is not None}}
     fr = act = None
-    lanes = jnp.broadcast_shapes(*(jnp.shape(channels[c]) for c in
+    # the kernel's lane shape: the controls' and the aircraft's (size-1 lanes for an
+    # aircraft shared by a batch)
+    lanes = jnp.broadcast_shapes(jnp.shape(prep.mass),
+                                 *(jnp.shape(channels[c]) for c in
                                    ("elevator", "aileron", "rudder", "flaps")))
     if prep.surfaces is not None:
         fr = surface_frames(prep.surfaces, surface_inputs(channels))

@@ -513,8 +513,9 @@ def stall_factor_s(s: SurfaceCoefficients, ux, uz, slat_shift=None):
 
 class SurfaceActuators(NamedTuple):
     """The positions of YASim's moving parts on each surface, one step
-    (:func:`flightjax._physics.control_map.actuators`), each ``(n, *L)``: `flap` in
-    [-1, 1], `slat` and `spoiler` in [0, 1], `incidence` rad (added to the shear)."""
+    (:func:`flightjax._physics.control_map.surface_actuators`), each ``(n, *L)``: `flap`
+    in [-1, 1], `slat` and `spoiler` in [0, 1], `incidence` rad (added to the shear).
+    (docs/model.md, section 3.8)"""
 
     flap: jax.Array
     slat: jax.Array

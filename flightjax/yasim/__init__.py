@@ -15,7 +15,11 @@ file, line, element and attribute) into a static :class:`Structure` and a
 - :func:`summary`, :func:`m_table`: what ``yasim -test`` and ``yasim -m`` print;
 - :func:`evaluate`, :func:`configuration_values`: the control mapping;
   :func:`channel_of`: FlightGear properties -> flightjax control channels and signs;
-- :func:`thruster_frames`: where the propellers, jets and thrusters push and weigh.
+- :func:`thruster_frames`: where the propellers, jets and thrusters push and weigh;
+- :func:`load` / :func:`build`: the :class:`~flightjax.Aircraft` YASim flies, given the
+  solver's results (:class:`Solution`);
+- :func:`g_table`, :func:`d_table`, :func:`format_test_report`: what ``yasim -g``, ``-d``
+  and ``-test`` print (docs/yasim.md, section 13).
 """
 
 from ._build import Solution as Solution
@@ -55,11 +59,19 @@ from ._summary import Summary as Summary
 from ._summary import WingSummary as WingSummary
 from ._summary import m_table as m_table
 from ._summary import summary as summary
+from ._tables import d_table as d_table
+from ._tables import format_d_table as format_d_table
+from ._tables import format_g_table as format_g_table
+from ._tables import format_test_report as format_test_report
+from ._tables import g_table as g_table
+from ._tables import max_thrust as max_thrust
 from ._xml import MAX_FILE_BYTES as MAX_FILE_BYTES
 from ._xml import YasimWarning as YasimWarning
 
 __all__ = [
-    "load", "build", "Solution", "YasimAircraft", "parse", "parse_text", "YasimModel", "Structure", "Numbers", "YasimWarning",
+    "load", "build", "Solution", "YasimAircraft", "parse", "parse_text", "YasimModel",
+    "Structure", "Numbers", "YasimWarning", "g_table", "d_table", "max_thrust",
+    "format_g_table", "format_d_table", "format_test_report",
     "MAX_FILE_BYTES", "surfaces", "surface_layout", "apply_solution", "YasimSurfaces",
     "SurfaceInfo", "thruster_frames", "ThrusterFrames", "mass_model", "MassModel",
     "equivalent_point_masses", "CONFIGURATIONS", "summary", "Summary", "WingSummary",

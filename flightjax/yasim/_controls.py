@@ -303,6 +303,11 @@ FLIGHT_CHANNELS: dict[str, tuple[str, float]] = {
     "controls/flight/spoilers": ("spoilers", 1.0),
     "controls/flight/speedbrake": ("speedbrake", 1.0),
     "controls/flight/slats": ("slats", 1.0),
+    # the filtered pilot inputs some aircraft map instead (an aircraft's own property
+    # rules copy the pilot's controls there, e.g. the PA-24 and PA-28)
+    "controls/flight/elevator_in": ("elevator", -1.0),
+    "controls/flight/aileron_in": ("aileron", 1.0),
+    "controls/flight/rudder_in": ("rudder", 1.0),
 }
 
 #: ``/controls/engines/engine[i]/<name>`` -> flightjax channel (sign +1, per engine i).

@@ -312,12 +312,12 @@ def d_table(ya: YasimAircraft, altitude: float = 2000.0,
 
 
 def format_g_table(rows: np.ndarray) -> str:
-    """The tool's ``-g`` layout: a header, ``aoa<TAB>lift<TAB>drag`` rows to 4 decimals,
+    """The tool's ``-g`` layout: a header, ``aoa<TAB>lift<TAB>drag`` rows (``%2d``, 4 decimals),
     and its three summary lines (the first row reaching each running extreme)."""
     lines = ["aoa\tlift\tdrag"]
     cl, cd, ld, cld, cdd, ldd = 0.0, 1e6, 0.0, 0, 0, 0
     for d, lift, drag in rows:
-        lines.append(f"{int(d):d}\t{lift:.4f}\t{drag:.4f}")
+        lines.append(f"{int(d):2d}\t{lift:.4f}\t{drag:.4f}")
         r = lift / drag if drag != 0 else math.copysign(math.inf, lift)
         if cd > drag:
             cd, cdd = drag, int(d)
