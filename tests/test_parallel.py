@@ -358,6 +358,7 @@ _SHARDED = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow  # scale-out: four host devices in a subprocess (the suite's time)
 def test_sharded_over_four_host_devices_equals_one_device():
     env = dict(os.environ, JAX_PLATFORMS="cpu",
                XLA_FLAGS=_other_xla_flags() + " --xla_force_host_platform_device_count=4")
@@ -544,6 +545,7 @@ _MULTIPROCESS = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow  # scale-out: two processes under jax.distributed (the suite's time)
 def test_two_processes_with_jax_distributed_equal_one_process(tmp_path):
     """The multi-host path: two processes (jax.distributed, CPU collectives over gloo), one
     device each; a batched rollout, a stall sweep and a fit split across them equal this

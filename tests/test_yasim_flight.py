@@ -91,3 +91,22 @@ def test_differentiates_in_both_modes(dhc2):
     np.testing.assert_allclose(float(t), float(g), rtol=1e-9)
     # central difference: O(h^2) truncation, ~1e-16/h rounding on a ~1e3 m height
     np.testing.assert_allclose(float(g), float(fd), rtol=1e-5)
+
+
+@needs_corpus
+def test_the_readme_yasim_example_runs(tmp_path):
+    """The README's YASim example, run as written beside the corpus's dhc2W.xml."""
+    import pathlib
+    import re
+    import subprocess
+    import sys
+
+    root = pathlib.Path(__file__).resolve().parents[1]
+    text = (root / "README.md").read_text()
+    code = next(b for b in re.findall(r"```python\n(.*?)```", text, re.S) if "fy.load(" in b)
+    (tmp_path / "dhc2W.xml").symlink_to(CORPUS / "aircraft" / f"{NAME}.xml")
+    code += "\nassert bool(r.converged)\nprint('ok')\n"
+    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
+                         text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert out.stdout.strip().endswith("ok")

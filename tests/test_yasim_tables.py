@@ -59,8 +59,14 @@ def assert_g_close(ours: np.ndarray, ref: np.ndarray, what: str):
         assert diff.max() <= tol, (what, diff.max(), ours[rows][np.argmax(diff.max(1))])
 
 
+# in the default run: a fixed-pitch single, a twin turboprop with thrusters, a business jet,
+# a glider; the other aircraft in the slow set
+DEFAULT = ("pa28-161__pa28-161", "dhc6__dhc6", "Citation-Bravo__fdm-y", "Horsa__horsa-yasim")
+
+
 @needs_corpus
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", [n if n in DEFAULT else pytest.param(n, marks=pytest.mark.slow)
+                                  for n in NAMES])
 def test_g_and_d_tables_match_the_tool(name):
     """``-g`` (5000 m, 100 kt, the tool's "Config 0") and ``-d`` (2000 m) of every corpus
     aircraft, the tool's printed solution plugged in."""
