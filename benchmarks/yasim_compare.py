@@ -170,13 +170,13 @@ def main(argv=None):
                      f"{fmt(r.get('d_live'))} | {r.get('note', '')} |")
     lines += [
         "",
-        "Where the numbers cannot match exactly: the tool computes in float32 and prints 4 "
-        "decimals (-g) or 6 significant digits (-d), so 1e-4 g is its resolution; the -m "
-        "positions print to 1 mm (0.5 mm is rounding). The larger -g differences below "
-        "20 deg (Horsa 0.0025 g, the DC-3 and the J3Cub 0.001 g) sit at the stall "
-        "breaks, where the lift changes by 0.1 g per degree and float32 rounding of the "
-        "angle moves the smoothed stall step. The Spitfire IIa's solver fails in the tool "
-        "itself (`dragFactor < 0`), so it prints no tables to compare.",
+        "Where the numbers cannot match exactly: the tool computes in float32 and prints "
+        "4 decimals (-g) or 6 significant digits (-d), so 1e-4 g is its resolution, and "
+        "its -m positions print to 1 mm (a difference of 1.00 mm is a half-way value "
+        "printed one digit apart). Every difference is within the limits; the largest (-g "
+        "below 20 deg: the gliders Horsa and ASK-21, 0.002 to 0.0044 g) were not traced "
+        "to a cause in this measurement. The Spitfire IIa's solver fails in the tool "
+        "itself (`dragFactor < 0`), so the tool prints no tables to compare.",
         "",
     ]
     pathlib.Path(args.out).write_text("\n".join(lines))

@@ -4,7 +4,7 @@ the tool is installed, against the tool run live at other conditions.
 
 The tolerances are the issue's: lift and drag within 0.01 g from -15 to 20 deg and 0.05 g
 beyond (YASim computes in float32 and prints 4 decimals; the measured differences are below
-0.003 g, docs/yasim-comparison.md), the -d drag within 0.005 g.
+0.005 g, docs/yasim-comparison.md), the -d drag within 0.005 g.
 """
 
 from __future__ import annotations
