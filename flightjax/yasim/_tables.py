@@ -162,7 +162,10 @@ class _Thrusters:
 
     def trim(self, air: Air, wind_b, throttle=None):
         """YASim's stabilize() of every thruster at `air` and the body air velocity
-        `wind_b` (FRD, m/s); `throttle`: override (the "max thrust" run sets 1)."""
+        `wind_b` (FRD, m/s); `throttle`: override (the "max thrust" run sets 1). Each
+        propeller's and jet's thrust along body x at its trimmed state goes to
+        `trim_thrust_x` (N)."""
+        self.trim_thrust_x = []
         for i, (p, e) in enumerate(zip(self.props, self.engines, strict=True)):
             c = dict(self.controls["propellers"][i])
             if throttle is not None:
@@ -178,13 +181,16 @@ class _Thrusters:
             if isinstance(e, YasimPistonEngine):
                 st = st._replace(charge=yasim_charge_target(e, ec, r.omega_engine)[1])
             self.prop_state[i] = st
+            self.trim_thrust_x.append(float(r.thrust) * float(p.axis_b[0]))
         for i, j in enumerate(self.jets):
             c = self.controls["jets"][i]
             if throttle is not None:
                 c["throttle"] = throttle
             v = -float(np.dot(wind_b, np.asarray(j.axis_b)))
-            self.jet_state[i], _ = _jet_step(j, self.jet_state[i], self._jet_controls(c), v,
-                                            air, 3600.0)
+            self.jet_state[i], F = _jet_step(j, self.jet_state[i], self._jet_controls(c), v,
+                                             air, 3600.0)
+            d = jet_direction(j.axis_b, j.rotate, c["thrust_vector"])
+            self.trim_thrust_x.append(float(F) * float(np.asarray(d)[0]))
         if throttle is not None:
             for c in self.controls["thrusters"]:
                 c["throttle"] = throttle
@@ -231,17 +237,28 @@ def _approach_wind_b(ya: YasimAircraft) -> np.ndarray:
     return YASIM_TO_FRD * yasim
 
 
-def _thrust_rows(ya: YasimAircraft, configuration: str | None, altitude: float, n: int,
-                 max_thrust_first: bool = False) -> np.ndarray:
+def _after_solver_run(ya: YasimAircraft) -> tuple[_Thrusters, np.ndarray] | None:
+    """The thrusters as the solver's last run leaves them (the approach controls with the
+    elevator 0.001 past the solved one, trimmed at the approach altitude and air velocity,
+    stepped once) and that air velocity; None without thrusters."""
     ac = ya.aircraft
     if ac.n_propellers + ac.n_jets + ac.n_thrusters == 0:
-        return np.zeros((n, 3))
+        return None
     t = _Thrusters(ya)
     wind = _approach_wind_b(ya)
-    app_alt = float(np.asarray(ya.model.numbers.approach["alt"]))
+    app_air = _air(float(np.asarray(ya.model.numbers.approach["alt"])))
     t.set_controls("approach", elevator_offset=0.001)
-    t.trim(_air(app_alt), wind)
-    t.step(_air(app_alt), wind)
+    t.trim(app_air, wind)
+    t.step(app_air, wind)
+    return t, wind
+
+
+def _thrust_rows(ya: YasimAircraft, configuration: str | None, altitude: float, n: int,
+                 max_thrust_first: bool = False) -> np.ndarray:
+    run = _after_solver_run(ya)
+    if run is None:
+        return np.zeros((n, 3))
+    t, wind = run
     if max_thrust_first:
         t.trim(_air(0.0), np.zeros(3), throttle=1.0)
     if configuration is not None:
@@ -342,32 +359,12 @@ def format_d_table(rows: np.ndarray) -> str:
 def max_thrust(ya: YasimAircraft) -> float:
     """YASim's "max thrust" (N, the summed x component): after the solver's last run,
     every thruster at sea level in still air, throttle 1, trimmed (``yasim -test``)."""
-    ac = ya.aircraft
-    if ac.n_propellers + ac.n_jets + ac.n_thrusters == 0:
+    run = _after_solver_run(ya)
+    if run is None:
         return 0.0
-    t = _Thrusters(ya)
-    wind = _approach_wind_b(ya)
-    app_alt = float(np.asarray(ya.model.numbers.approach["alt"]))
-    t.set_controls("approach", elevator_offset=0.001)
-    t.trim(_air(app_alt), wind)
-    t.step(_air(app_alt), wind)
+    t, _ = run
     t.trim(_air(0.0), np.zeros(3), throttle=1.0)
-    total = 0.0
-    air0 = _air(0.0)
-    for i, (p, e) in enumerate(zip(t.props, t.engines, strict=True)):
-        c = t.controls["propellers"][i]
-        r = _stabilize(p, e, t._engine_controls(c, magnetos=3.0), 0.0, air0,
-                      speed_setting=t._setting(i, c), pitch_command=c["pitch_command"],
-                      method="yasim")
-        total += float(r.thrust) * float(p.axis_b[0])
-    for i, j in enumerate(t.jets):
-        c = t.controls["jets"][i]
-        _, F = _jet_step(j, t.jet_state[i], t._jet_controls(c), 0.0, air0, 0.0)
-        total += float(F) * float(np.asarray(jet_direction(j.axis_b, j.rotate,
-                                                           c["thrust_vector"]))[0])
-    for th in t.thr:
-        total += float(th.thrust) * float(th.axis_b[0])
-    return total
+    return sum(t.trim_thrust_x) + sum(float(th.thrust) * float(th.axis_b[0]) for th in t.thr)
 
 
 def _c_float(x: float, fmt: str) -> str:
