@@ -46,9 +46,11 @@ def _yasim_solution(args):
             raise InputError(f"--solution-from: cannot read {path!r}: {e.strerror}") from None
     if text:
         return yasim.Solution.parse(text)
-    raise InputError("a YASim file needs the solver's results: --solution "
-                     "drag=...,lift=...,aoa=...,tail=...,elevator=... or --solution-from "
-                     "FILE (the output of `yasim FILE -test`)")
+    return None  # flightjax's solver finds it
+
+
+def _rpm_reading(args) -> str:
+    return getattr(args, "rpm_reading", None) or "engine"
 
 
 def _load(path: str, x64: bool, args=None):
@@ -61,7 +63,7 @@ def _load(path: str, x64: bool, args=None):
         from . import yasim
         from ._io.config import AircraftConfig
 
-        ya = yasim.load(path, solution=_yasim_solution(args))
+        ya = yasim.load(path, solution=_yasim_solution(args), rpm_reading=_rpm_reading(args))
         cruise = ya.model.numbers.cruise
         return AircraftConfig(aircraft=ya.aircraft, name=os.path.basename(path)[:-4],
                               cruise_speed=float(np.asarray(cruise["speed"])),
@@ -252,7 +254,8 @@ def cmd_yasim(args) -> int:
         model = yasim.parse(args.config)
         print(yasim.m_table(yasim.mass_model(model.structure, model.numbers, "approach")))
         return 0
-    ya = yasim.load(args.config, solution=_yasim_solution(args))
+    ya = yasim.load(args.config, solution=_yasim_solution(args),
+                    rpm_reading=_rpm_reading(args))
     if args.mode == "g":
         alt = 5000.0 if args.altitude is None else args.altitude
         sys.stdout.write(_tables.format_g_table(_tables.g_table(
@@ -450,7 +453,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_config_reference)
 
     def flight_args(p):
-        p.add_argument("config", help="aircraft config: TOML, or a YASim .xml file (with --solution)")
+        p.add_argument("config", help="aircraft config: TOML, or a YASim .xml file (solved, or --solution)")
         p.add_argument("--airspeed", type=float, default=None,
                        help="true airspeed, m/s (default: the config's cruise speed)")
         p.add_argument("--altitude", type=float, default=None,
@@ -477,7 +480,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_trim)
 
     p = sub.add_parser("polar", help="table of CL, CD, Cm against angle of attack")
-    p.add_argument("config", help="aircraft config: TOML, or a YASim .xml file (with --solution)")
+    p.add_argument("config", help="aircraft config: TOML, or a YASim .xml file (solved, or --solution)")
     p.add_argument("--alpha-min", type=float, default=-10.0, help="deg")
     p.add_argument("--alpha-max", type=float, default=30.0, help="deg")
     p.add_argument("--alpha-step", type=float, default=1.0, help="deg")
@@ -519,7 +522,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_fit)
 
     p = sub.add_parser("info", help="mass, CG, inertia, surfaces and propeller calibration")
-    p.add_argument("config", help="aircraft config: TOML, or a YASim .xml file (with --solution)")
+    p.add_argument("config", help="aircraft config: TOML, or a YASim .xml file (solved, or --solution)")
     p.set_defaults(func=cmd_info)
 
     p = sub.add_parser(
@@ -551,6 +554,10 @@ def build_parser() -> argparse.ArgumentParser:
             sp.add_argument("--solution-from", default=None, metavar="FILE",
                             help="a YASim file's solver results from what `yasim FILE -test` "
                                  "printed")
+            sp.add_argument("--rpm-reading", default="engine", choices=("engine", "propeller"),
+                            help="a YASim file: how the solver reads a governed propeller's "
+                                 "min/max-rpm: engine rpm (YASim 2020.3's, the default) or "
+                                 "propeller rpm (its in-flight governor's)")
     return parser
 
 

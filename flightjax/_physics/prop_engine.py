@@ -191,15 +191,15 @@ def _solve(propeller, engine, controls, v_axial, air, omega_set, J_fixed, omega_
     step = jnp.log(2.0)
     d0 = d_fix(P, E, C, V, A, x0)
     up = d0 > 0
-    found = jnp.zeros(jnp.shape(d0), bool)
-    b_lo = b_hi = x0
-    for k in range(1, _GRID + 1):
-        x_up, x_dn = x0 + k * step, x0 - k * step
-        d_up, d_dn = d_fix(P, E, C, V, A, x_up), d_fix(P, E, C, V, A, x_dn)
-        hit = ~found & jnp.where(up, d_up <= 0, d_dn > 0)
-        b_lo = jnp.where(hit, jnp.where(up, x_up - step, x_dn), b_lo)
-        b_hi = jnp.where(hit, jnp.where(up, x_up, x_dn + step), b_hi)
-        found = found | hit
+    # the grid x0 +- k step, k = 1.._GRID, evaluated at once (a leading grid axis); the
+    # first k whose sign has changed, in the direction of the walk, brackets the root
+    k = jnp.arange(1, _GRID + 1, dtype=dtype).reshape((_GRID,) + (1,) * jnp.ndim(x0))
+    x_up, x_dn = x0 + k * step, x0 - k * step
+    hit = jnp.where(up, d_fix(P, E, C, V, A, x_up) <= 0, d_fix(P, E, C, V, A, x_dn) > 0)
+    found = jnp.any(hit, axis=0)
+    first = jnp.argmax(hit, axis=0).astype(dtype) + 1.0  # 1 where none: unused
+    b_lo = jnp.where(found, jnp.where(up, x0 + (first - 1.0) * step, x0 - first * step), x0)
+    b_hi = jnp.where(found, jnp.where(up, x0 + first * step, x0 - (first - 1.0) * step), x0)
     edge = jnp.where(up, x0 + _GRID * step, x0 - _GRID * step)
     x_fix = _bisect(lambda x: d_fix(P, E, C, V, A, x), b_lo, b_hi, n_iter)
     x_fix = _implicit(lambda x: d_fix(propeller, engine, controls, v_axial, air, x), x_fix)

@@ -16,13 +16,17 @@ file, line, element and attribute) into a static :class:`Structure` and a
 - :func:`evaluate`, :func:`configuration_values`: the control mapping;
   :func:`channel_of`: FlightGear properties -> flightjax control channels and signs;
 - :func:`thruster_frames`: where the propellers, jets and thrusters push and weigh;
-- :func:`load` / :func:`build`: the :class:`~flightjax.Aircraft` YASim flies, given the
-  solver's results (:class:`Solution`);
+- :func:`solve`: YASim's solver as one root-finding problem (:class:`SolveResult`:
+  the :class:`Solution`, its residuals; :func:`failure`, :func:`diagnose`,
+  :func:`yasim_path` for YASim's messages), differentiable and ``vmap``-able;
+- :func:`load` / :func:`build`: the :class:`~flightjax.Aircraft` YASim flies, with the
+  solver's results (solved by default, or given as a :class:`Solution`);
 - :func:`g_table`, :func:`d_table`, :func:`format_test_report`: what ``yasim -g``, ``-d``
   and ``-test`` print (docs/yasim.md, section 13).
 """
 
 from ._build import Solution as Solution
+from ._build import SolveError as SolveError
 from ._build import YasimAircraft as YasimAircraft
 from ._build import build as build
 from ._build import load as load
@@ -59,6 +63,16 @@ from ._summary import Summary as Summary
 from ._summary import WingSummary as WingSummary
 from ._summary import m_table as m_table
 from ._summary import summary as summary
+from ._solver import CONDITIONS as CONDITIONS
+from ._solver import RunLoads as RunLoads
+from ._solver import SolveResult as SolveResult
+from ._solver import diagnose as diagnose
+from ._solver import failure as failure
+from ._solver import residuals as residuals
+from ._solver import runs as runs
+from ._solver import solve as solve
+from ._solver import solve_numbers as solve_numbers
+from ._solver import yasim_path as yasim_path
 from ._tables import d_table as d_table
 from ._tables import format_d_table as format_d_table
 from ._tables import format_g_table as format_g_table
@@ -69,7 +83,9 @@ from ._xml import MAX_FILE_BYTES as MAX_FILE_BYTES
 from ._xml import YasimWarning as YasimWarning
 
 __all__ = [
-    "load", "build", "Solution", "YasimAircraft", "parse", "parse_text", "YasimModel",
+    "load", "build", "Solution", "YasimAircraft", "solve", "solve_numbers", "SolveResult",
+    "SolveError", "RunLoads", "CONDITIONS", "residuals", "runs", "failure", "diagnose",
+    "yasim_path", "parse", "parse_text", "YasimModel",
     "Structure", "Numbers", "YasimWarning", "g_table", "d_table", "max_thrust",
     "format_g_table", "format_d_table", "format_test_report",
     "MAX_FILE_BYTES", "surfaces", "surface_layout", "apply_solution", "YasimSurfaces",

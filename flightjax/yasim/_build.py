@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import re
+from typing import Any, NamedTuple
 
 import equinox as eqx
 import jax
@@ -32,7 +33,8 @@ from ._propulsion import propulsion
 from ._model import Numbers, YasimModel, array_namespace, parse
 from ._summary import summary
 
-__all__ = ["Solution", "YasimAircraft", "build", "load", "control_map", "surface_names"]
+__all__ = ["Solution", "YasimAircraft", "SolveError", "build", "load", "control_map",
+           "surface_names", "parts", "assemble", "BuildParts"]
 
 
 
@@ -254,9 +256,34 @@ def build(model: YasimModel, solution: Solution, configuration: str = "approach"
     not traced back to `numbers`.
     """
     numbers = model.numbers if numbers is None else numbers
+    return assemble(model, numbers, parts(model, numbers, configuration), solution,
+                    configuration, held=held, channels=channels)
+
+
+class BuildParts(NamedTuple):
+    """What :func:`build` computes before the solution enters: the surfaces before the
+    solver (:func:`~flightjax.yasim.surfaces`), the mass model and the ``-test`` summary of
+    a configuration. (YASim's solver computes them once and varies only the solution.)"""
+
+    surfaces: Any
+    mass: Any
+    summary: Any
+
+
+def parts(model: YasimModel, numbers: Numbers, configuration: str) -> BuildParts:
+    """The solution-independent :class:`BuildParts` of :func:`build`."""
     st = model.structure
-    s = surfaces(st, numbers, configuration)
-    s = apply_solution(s, solution.drag, solution.lift, solution.tail,
+    mm = mass_model(st, numbers, configuration)
+    return BuildParts(surfaces(st, numbers, configuration), mm,
+                      summary(st, numbers, configuration, mass=mm))
+
+
+def assemble(model: YasimModel, numbers: Numbers, p: BuildParts, solution: Solution,
+             configuration: str, *, held: str | None = None,
+             channels: bool = True) -> Aircraft:
+    """:func:`build` from its :class:`BuildParts` (the solution applied, the control map)."""
+    st = model.structure
+    s = apply_solution(p.surfaces, solution.drag, solution.lift, solution.tail,
                        tail_incidence_on_surface=st.controls.tail_incidence_property is None)
     xp = array_namespace(s, solution)
     layout = surface_layout(st)
@@ -273,11 +300,10 @@ def build(model: YasimModel, solution: Solution, configuration: str = "approach"
     fields |= {f: getattr(s, f) if f != "flap_effectiveness" else xp.ones_like(s.c0)
                for f in YASIM_TERMS}
     stack = _surface_stack(fields)
-    mm = mass_model(st, numbers, configuration)
+    mm, sm = p.mass, p.summary
     flip = xp.asarray(YASIM_TO_FRD, mm.cg.dtype)
     cg_b = mm.cg * flip
     inertia_b = mm.inertia * flip[:, None] * flip[None, :]
-    sm = summary(st, numbers, configuration, mass=mm)
     area = xp.where(sm.wing.area > 0, sm.wing.area, 1.0)
     pr = propulsion(model)
     ac = Aircraft(masses=xp.reshape(mm.total, (1,)), mass_positions_b=cg_b[None],
@@ -317,33 +343,75 @@ class YasimAircraft:
     - `aircraft`: the flightjax :class:`~flightjax.Aircraft` (fly, trim, fit, sweep it).
     - `solution`: the solver's results it was built with (:class:`Solution`).
     - `model`: the parsed file; `configuration`: its mass state and held controls.
+    - `solve_result`: flightjax's solver's answer
+      (:class:`~flightjax.yasim.SolveResult`: residuals, iterations, the two runs), or
+      None where the solution was given.
     """
 
     aircraft: Aircraft
     solution: Solution
     model: YasimModel
     configuration: str
+    solve_result: Any = None
+
+
+class SolveError(InputError):
+    """YASim's solver finds no acceptable solution for a file (the message names YASim's
+    failure and the unmet condition); `result` holds the answer it stopped at."""
+
+    def __init__(self, message: str, result=None):
+        super().__init__(message)
+        self.result = result
 
 
 def load(path: str | os.PathLike, *, solution: Solution | str | None = None,
-         configuration: str = "approach") -> YasimAircraft:
-    """Read a YASim aircraft file and build the aircraft YASim flies (docs/yasim.md).
+         configuration: str = "approach", rpm_reading: str = "engine") -> YasimAircraft:
+    """Read a YASim aircraft file, solve it as YASim does and build the aircraft YASim
+    flies (docs/yasim.md).
 
     **Arguments:**
 
     - `path`: the ``.xml`` file (read safely: :func:`flightjax.yasim.parse`).
-    - `solution`: the solver's results (:class:`Solution`, or its ``key=value`` text:
-      :meth:`Solution.parse`).
+    - `solution`: None (the default): :func:`flightjax.yasim.solve` finds it from the
+      file's cruise and approach figures; or the five numbers (:class:`Solution`, or its
+      ``key=value`` text: :meth:`Solution.parse`), e.g. what ``yasim -test`` printed.
     - `configuration`: ``"approach"``, ``"cruise"`` or ``"empty"`` (masses, held
       controls).
+    - `rpm_reading`: the solver's reading of a governed propeller's min-rpm/max-rpm
+      (``"engine"``: YASim 2020.3's; ``"propeller"``: its in-flight governor's;
+      docs/yasim.md 14.3).
 
     Raises :class:`flightjax.InputError` naming the file, the line, the element and the
-    attribute of any problem in the file.
+    attribute of any problem in the file, and :class:`SolveError` (an InputError) where the
+    solver finds no acceptable solution. A geared constant-speed propeller under the
+    ``"engine"`` reading is a :class:`~flightjax.yasim.YasimWarning`.
     """
+    import warnings
+
+    from ._solver import _geared_governed, diagnose, failure, solve
+    from ._xml import YasimWarning
+
     model = parse(path)
+    result = None
     if solution is None:
-        raise InputError("flightjax.yasim.load: give the solver's results (solution=...)")
-    if isinstance(solution, str):
+        result = solve(model, rpm_reading=rpm_reading)
+        message = failure(model, result)
+        if message is not None:
+            lines = diagnose(model, result, rpm_reading=rpm_reading)
+            raise SolveError(
+                f"{os.fspath(path)}: YASim's solver: {message}\n  " + "\n  ".join(lines)
+                + "\n  (give solution=... to build the aircraft with other numbers)", result)
+        solution = result.solution
+        if rpm_reading == "engine":
+            for name, gear, rpm in _geared_governed(model):
+                warnings.warn(
+                    f"{os.path.basename(os.fspath(path))}: {name}: gear-ratio {gear:g}: "
+                    f"YASim's solver reads max-rpm {rpm:g} as the ENGINE speed (the "
+                    f"propeller turns at {gear * rpm:.0f} rpm in the solver's runs; in "
+                    f"flight at {rpm:g}); the solution reproduces YASim's, "
+                    "rpm_reading='propeller' gives the in-flight reading's",
+                    YasimWarning, stacklevel=2)
+    elif isinstance(solution, str):
         solution = Solution.parse(solution)
     return YasimAircraft(aircraft=build(model, solution, configuration), solution=solution,
-                         model=model, configuration=configuration)
+                         model=model, configuration=configuration, solve_result=result)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 
+import jax
 import numpy as np
 
 from .._physics.atmosphere import yasim_atmosphere
@@ -126,7 +127,17 @@ def _thruster(t, a: dict) -> Thruster:
 
 
 def propulsion(model: YasimModel) -> Propulsion:
-    """The file's propulsion elements (see the module docstring)."""
+    """The file's propulsion elements (see the module docstring), built once per model from
+    its concrete numbers (also where called inside a trace: ``jit`` of the solver)."""
+    cached = model.__dict__.get("_propulsion")
+    if cached is None:
+        with jax.ensure_compile_time_eval():
+            cached = _propulsion(model)
+        object.__setattr__(model, "_propulsion", cached)
+    return cached
+
+
+def _propulsion(model: YasimModel) -> Propulsion:
     n = model.numbers
     props, engines, jets, thrusters = [], [], [], []
     names = {"propeller": [], "jet": [], "thruster": []}

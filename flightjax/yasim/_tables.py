@@ -379,12 +379,14 @@ def _c_float(x: float, fmt: str) -> str:
 def format_test_report(ya: YasimAircraft) -> str:
     """The tool's ``-test`` report: the solution, CG and limits, levers, thrust, wing and
     tail, the wing sections, the inertia tensor, the ``-g`` table at 5000 m and 100 kt
-    (after the "max thrust" run, as the tool) and the ``-m`` table. The solver is not run:
-    the solution is the one given (its iteration count is not known: printed as 0)."""
+    (after the "max thrust" run, as the tool) and the ``-m`` table. "Iterations" is the
+    number of Levenberg-Marquardt iterations of flightjax's solver (0 where the solution
+    was given)."""
     from ._mass import mass_model
     from ._summary import m_table, summary
 
     model, sol = ya.model, ya.solution
+    iterations = 0 if ya.solve_result is None else int(np.asarray(ya.solve_result.iterations))
     st, num = model.structure, model.numbers
     mm = mass_model(st, num, "approach")
     sm = summary(st, num, "approach", mass=mm)
@@ -400,7 +402,7 @@ def format_test_report(ya: YasimAircraft) -> str:
     lines = [
         "==========================", "= YASim solution results =",
         "==========================",
-        "Iterations        : 0",
+        f"Iterations        : {iterations}",
         f"Drag Coefficient  : {1000 * f(sol.drag):.3f}",
         f"Lift Ratio        : {f(sol.lift):.3f}",
         f"Cruise AoA        : {deg(f(sol.aoa)):.2f} deg",

@@ -1,0 +1,700 @@
+"""YASim's solver as one root-finding problem, differentiable (docs/yasim.md, section 14).
+
+YASim 2020.3 (``Airplane::solveAirplane``) finds five numbers (the drag factor D, the
+lift ratio L, the cruise angle of attack, the tail incidence and the approach elevator)
+that make the aircraft fly its ``<cruise>`` and ``<approach>`` figures, by a damped
+fixed-point iteration (hundreds to thousands of iterations of five configuration runs).
+Its fixed point is five conditions (docs/yasim.md, 14.1), which flightjax solves directly:
+
+- cruise: zero acceleration along the flight path, zero vertical acceleration, zero pitch
+  acceleration (the cruise speed, altitude, throttle and masses, pitched by the cruise
+  angle of attack);
+- approach: zero vertical acceleration and zero pitch acceleration (the approach speed,
+  altitude, angle of attack, settings, elevator and masses).
+
+The unknowns are ``x = (ln D, ln(D L), alpha, tail, elevator)``: the wing-like surfaces'
+lift scales with ``D L`` and their zero-lift drag with ``D``, so these two decouple. A
+configuration run is flightjax's kernel (:func:`flightjax.aircraft_loads` of the aircraft
+:func:`~flightjax.yasim.build` builds from the five numbers, YASim's atmosphere) plus the
+thrust YASim's run computes (every propeller trimmed by :func:`stabilize` and stepped once
+by 1/30 s, every jet trimmed by its 3600 s step and stepped, every thruster at its
+throttle). Levenberg-Marquardt with exact (forward-mode) Jacobians and box bounds (YASim's
+clamps) finds the root in a few iterations; the implicit-function theorem gives the
+derivatives of the root with respect to every traced number of the file, in both autodiff
+modes, and the whole solve ``vmap``-s over variants of the numbers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import hashlib
+import math
+from typing import NamedTuple
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._physics.aircraft import Aircraft
+from .._physics.atmosphere import Air, yasim_atmosphere
+from .._physics.control_map import outputs
+from .._physics.controls import Controls
+from .._physics.derivative import aircraft_loads
+from .._physics.engine import (
+    EngineControls,
+    YasimPistonEngine,
+    YasimTurbineEngine,
+    yasim_charge_target,
+    yasim_n2_target,
+)
+from .._physics.jet import JetControls, JetState, jet_direction, jet_step
+from .._physics.prop_engine import READINGS, YasimPropState, integrate, stabilize
+from .._physics.state import State
+from .._physics.thruster import thruster_thrust
+from .._solvers import levenberg_marquardt as _lm
+from .._validation import InputError
+from ._build import Solution, assemble, parts
+from ._model import Numbers, YasimModel
+
+__all__ = ["SolveResult", "RunLoads", "solve", "solve_numbers", "residuals", "failure",
+           "diagnose", "yasim_path", "RPM_READINGS", "CONDITIONS"]
+
+#: The gravity of YASim's solver (m/s^2): its lift factor and its accelerations.
+G_SOLVER = 9.8
+#: The gravity YASim's drag factor multiplies the glide angle's weight term by.
+G_GLIDE = 9.81
+#: YASim's probe step of the angle of attack and the tail incidence, rad.
+ARCMIN = 0.0002909
+#: YASim's clamp of the cruise angle of attack and the tail incidence, rad.
+ANGLE_CLAMP = 0.175
+#: YASim's post-check of the same two, rad ("> 10 degrees").
+TEN_DEGREES = 0.17453293
+#: The propellers' one step after their trim (``Model::initIteration``), s.
+RUN_DT = 1.0 / 30.0
+#: How YASim's solver reads a governed propeller's min-rpm/max-rpm: ``"engine"`` (what
+#: YASim 2020.3's stabilize does, the default) or ``"propeller"`` (its in-flight governor).
+RPM_READINGS = READINGS
+#: The five conditions, in the order of :attr:`SolveResult.residuals`, with the unknown
+#: YASim adjusts for each (its "owner").
+CONDITIONS = (
+    ("cruise x-force", "drag factor"),
+    ("cruise lift", "cruise AoA"),
+    ("cruise pitch", "tail incidence"),
+    ("approach lift", "lift ratio"),
+    ("approach pitch", "approach elevator"),
+)
+
+
+class RunLoads(NamedTuple):
+    """What one configuration run gives the solver (YASim's frames are not used: flightjax
+    body FRD and world NED axes, the world x axis along the flight path).
+
+    - `acceleration_w`: (3,) m/s^2, the CG's acceleration, gravity (9.8) included.
+    - `pitch_acceleration`: () rad/s^2, nose-up positive.
+    - `thrust_b`: (3,) N, all thrusters' force; `aero_b`: (3,) N, the airframe's.
+    - `mass`: () kg (solve-weights included); `weight`: () kg, YASim's configuration
+      weight (without the solve-weights); `iyy`: () kg m^2.
+    """
+
+    acceleration_w: jax.Array
+    pitch_acceleration: jax.Array
+    thrust_b: jax.Array
+    aero_b: jax.Array
+    mass: jax.Array
+    weight: jax.Array
+    iyy: jax.Array
+
+
+class SolveResult(eqx.Module):
+    """The solver's answer (:func:`solve`); every field an array (a batch under vmap).
+
+    - `solution`: :class:`~flightjax.yasim.Solution` (drag factor, lift ratio, cruise AoA
+      rad, tail incidence rad, approach elevator).
+    - `residuals`: (5,) the five conditions at the answer (:data:`CONDITIONS`), each
+      dimensionless: accelerations over g (a force over the weight) and pitch
+      accelerations times ``I_yy / (m g MAC)`` (a pitching moment over weight times MAC).
+    - `converged`: () bool, ``max |residuals| <= tol``.
+    - `iterations`: () int, Levenberg-Marquardt iterations (each one Jacobian).
+    - `cruise`, `approach`: :class:`RunLoads` of the two runs at the answer.
+    """
+
+    solution: Solution
+    residuals: jax.Array
+    converged: jax.Array
+    iterations: jax.Array
+    cruise: RunLoads
+    approach: RunLoads
+
+
+# --------------------------------------------------------------------------- one run
+def _pitch_matrix(aoa):
+    """Body (FRD) -> world (NED) rotation of a nose-up pitch by `aoa`."""
+    c, s = jnp.cos(aoa), jnp.sin(aoa)
+    z, o = jnp.zeros_like(c), jnp.ones_like(c)
+    return jnp.stack([jnp.stack([c, z, s]), jnp.stack([z, o, z]), jnp.stack([-s, z, c])])
+
+
+def _element(tree, i):
+    return jax.tree.map(lambda x: x[i], tree)
+
+
+_ENGINE_DEFAULTS = {"throttle": 0.0, "mixture": 0.0, "condition": 1.0, "boost": 1.0,
+                    "wastegate": 1.0, "magnetos": 0.0, "starter": 0.0, "pitch_command": 0.0,
+                    "prop_feather": 0.0, "reheat": 0.0, "thrust_vector": 0.0,
+                    "reverse_thrust": 0.0, "advance": 0.0}
+
+
+def thruster_controls(ac: Aircraft) -> dict:
+    """Each thruster's controls under the aircraft's held control map (YASim's default
+    where no output drives one): ``{"propellers"|"jets"|"thrusters": [dict, ...]}``."""
+    cm = ac.control_map
+    left, _ = outputs(cm, Controls().channels(), ())
+    counts = {"propellers": ac.n_propellers, "jets": ac.n_jets, "thrusters": ac.n_thrusters}
+    out = {kind: [dict(_ENGINE_DEFAULTS) for _ in range(n)] for kind, n in counts.items()}
+    for (kind, field), (routed, lo, hi) in cm.thruster_parts.items():
+        for i, o in enumerate(routed):
+            if o >= 0:
+                out[kind][i][field] = jnp.clip(left[o], lo, hi)
+    return out
+
+
+def _engine_controls(c, magnetos=None):
+    return EngineControls(c["throttle"], c["mixture"], c["condition"], c["boost"],
+                          c["wastegate"], c["magnetos"] if magnetos is None else magnetos,
+                          c["starter"])
+
+
+def _jet_controls(c):
+    return JetControls(c["throttle"], c["reheat"], c["thrust_vector"], c["reverse_thrust"])
+
+
+def speed_settings(model: YasimModel, numbers: Numbers, controls: dict) -> list:
+    """Each propeller's governed speed setting, rad/s (``min + advance (max - min)`` of its
+    min-rpm/max-rpm), or None where the file gives no max-rpm."""
+    props = [t for t in model.structure.thrusters if t.kind == "propeller"]
+    out = []
+    for i, t in enumerate(props):
+        if "max-rpm" not in t.given:
+            out.append(None)
+            continue
+        lo = numbers.propellers["min-rpm"][i]
+        hi = numbers.propellers["max-rpm"][i]
+        out.append(lo + controls["propellers"][i]["advance"] * (hi - lo))
+    return out
+
+
+def _thrust(model, numbers, ac: Aircraft, air: Air, wind_b, cg_b, jet_states, reading):
+    """YASim's thrust of one run: ``(force_b, moment_b about the CG, body-x thrust, new jet
+    states)``. Propellers: trimmed (:func:`stabilize`, the given rpm reading) then one
+    1/30 s step (:func:`integrate`), whose start-of-step forces count; jets: a 3600 s step
+    from `jet_states`, then one 1/30 s step; thrusters: thrust at the throttle."""
+    dtype = wind_b.dtype
+    F = jnp.zeros(3, dtype)
+    M = jnp.zeros(3, dtype)
+    tx = jnp.zeros((), dtype)
+    ctl = thruster_controls(ac)
+    settings = speed_settings(model, numbers, ctl)
+
+    def add(force, position, torque=None):
+        nonlocal F, M
+        F = F + force
+        M = M + jnp.cross(position - cg_b, force)
+        if torque is not None:
+            M = M + torque
+
+    for i in range(ac.n_propellers):
+        p, e = _element(ac.propellers, i), _element(ac.engines, i)
+        c = ctl["propellers"][i]
+        v = -jnp.dot(wind_b, p.axis_b)
+        ec = _engine_controls(c, magnetos=3.0)
+        r = stabilize(p, e, ec, v, air, speed_setting=settings[i],
+                      pitch_command=c["pitch_command"], reading=reading)
+        st = YasimPropState(r.omega_engine, r.J)
+        if isinstance(e, YasimTurbineEngine):
+            st = st._replace(n2=yasim_n2_target(e, ec, r.omega_engine, air))
+        if isinstance(e, YasimPistonEngine):
+            st = st._replace(charge=yasim_charge_target(e, ec, r.omega_engine)[1])
+        _, out = integrate(p, e, st, _engine_controls(c), v, air, RUN_DT,
+                           speed_setting=settings[i], pitch_command=c["pitch_command"])
+        add(out.thrust * p.axis_b, p.position_b, out.reaction_torque * p.axis_b)
+        tx = tx + out.thrust * p.axis_b[0]
+    new_states = []
+    for i in range(ac.n_jets):
+        j = _element(ac.jets, i)
+        c = ctl["jets"][i]
+        v = -jnp.dot(wind_b, j.axis_b)
+        st, _ = jet_step(j, jet_states[i], _jet_controls(c), v, air, 3600.0)
+        d = jnp.stack(jet_direction(j.axis_b, j.rotate, c["thrust_vector"]))
+        st, thrust = jet_step(j, st, _jet_controls(c), v, air, RUN_DT)
+        new_states.append(st)
+        add(thrust * d, j.position_b)
+        tx = tx + thrust * d[0]
+    for i in range(ac.n_thrusters):
+        t = _element(ac.thrusters, i)
+        thrust = thruster_thrust(t, ctl["thrusters"][i]["throttle"])
+        add(thrust * t.axis_b, t.position_b)
+        tx = tx + thrust * t.axis_b[0]
+    return F, M, tx, new_states
+
+
+def _airframe(ac: Aircraft) -> Aircraft:
+    return dataclasses.replace(ac, propellers=None, engines=None, jets=None, thrusters=None,
+                               propeller_names=(), jet_names=(), thruster_names=())
+
+
+def _fly(model, numbers, ac: Aircraft, aoa, speed, glide, altitude, reading):
+    """The physics of one run: the aircraft `ac` pitched by `aoa`, at `speed` (m/s) with the
+    glide angle as a sideslip, at `altitude` (m); vmapped over the two configurations."""
+    mp = ac.mass_properties()
+    dtype = mp.mass.dtype
+    R = _pitch_matrix(aoa)
+    v_w = jnp.stack([speed * jnp.cos(glide), speed * jnp.sin(glide), jnp.zeros_like(speed)])
+    wind_b = R.T @ (-v_w)
+    atm = yasim_atmosphere(altitude)
+    air = Air(atm.density, atm.pressure, atm.temperature)
+    q = jnp.stack([jnp.cos(aoa / 2), jnp.zeros_like(aoa), jnp.sin(aoa / 2),
+                   jnp.zeros_like(aoa)])
+    zero3 = jnp.zeros(3, dtype)
+    st = State(p_w=jnp.stack([jnp.zeros_like(altitude), jnp.zeros_like(altitude), -altitude]),
+               v_w=v_w, q_wb=q, omega_b=zero3, prop_omega=jnp.zeros(0, dtype),
+               prop_pitch=jnp.zeros(0, dtype))
+    ld = aircraft_loads(_airframe(ac), mp, st, Controls(), zero3, atmosphere=yasim_atmosphere)
+    jets = [JetState(ac.jets.n1_idle[i], ac.jets.n2_idle[i]) for i in range(ac.n_jets)]
+    Ft, Mt, _, _ = _thrust(model, numbers, ac, air, wind_b, mp.cg_b, jets, reading)
+    acc_w = R @ (ld.force_b + Ft) / mp.mass + jnp.stack([0.0, 0.0, G_SOLVER]).astype(dtype)
+    omega_dot = mp.inertia_inv_b @ (ld.torque_b + Mt)
+    return acc_w, omega_dot[1], Ft, ld.force_b, mp.mass, mp.inertia_b[1, 1]
+
+
+def runs(model: YasimModel, numbers: Numbers, solution: Solution,
+         reading: str = "engine", build_parts=None) -> tuple[RunLoads, RunLoads]:
+    """The cruise and the approach run of YASim's solver (``Airplane::runConfig``),
+    flightjax's way: ``(cruise, approach)`` :class:`RunLoads`.
+
+    Each is the aircraft of `solution` (:func:`~flightjax.yasim.build`) in its
+    configuration's masses with every control held at the configuration's settings,
+    pitched by ``solution.aoa`` (cruise) or the file's approach AoA, at the
+    configuration's speed and altitude in YASim's atmosphere, the glide angle applied as
+    YASim applies it (a sideslip, docs/yasim.md 14.1). A jet's trim starts from idle in
+    each run (YASim's starts from the previous run's state; its 3600 s step settles it).
+    `build_parts`: the two configurations' :func:`~flightjax.yasim._build.parts` (computed
+    here where not given).
+    """
+    configs = ("cruise", "approach")
+    if build_parts is None:
+        build_parts = [parts(model, numbers, c) for c in configs]
+    acs = [assemble(model, numbers, p, solution, c, channels=False)
+           for p, c in zip(build_parts, configs, strict=True)]
+    pair = jax.tree.map(lambda a, b: jnp.stack([a, b]), *acs)
+    dtype = pair.masses.dtype
+    cfg = (numbers.cruise, numbers.approach)
+
+    def col(key):
+        return jnp.stack([jnp.asarray(c[key], dtype) for c in cfg])
+
+    aoa = jnp.stack([jnp.asarray(solution.aoa, dtype), jnp.asarray(numbers.approach["aoa"],
+                                                                    dtype)])
+    out = jax.vmap(lambda ac, a, v, g, h: _fly(model, numbers, ac, a, v, g, h, reading))(
+        pair, aoa, col("speed"), col("glide-angle"), col("alt"))
+    acc, pitch, thrust, aero, mass, iyy = out
+    payload = [jnp.sum(jnp.asarray(c["solve-weights"], dtype)) for c in cfg]
+    return tuple(RunLoads(acc[i], pitch[i], thrust[i], aero[i], mass[i], mass[i] - payload[i],
+                          iyy[i]) for i in range(2))
+
+
+# --------------------------------------------------------------------------- residuals
+def _to_solution(x) -> Solution:
+    return Solution(drag=jnp.exp(x[0]), lift=jnp.exp(x[1] - x[0]), aoa=x[2], tail=x[3],
+                    elevator=x[4])
+
+
+def _runs(model, numbers, x, reading, build_parts=None):
+    return runs(model, numbers, _to_solution(x), reading, build_parts)
+
+
+def _residual_vector(mac, c: RunLoads, a: RunLoads):
+    g = G_SOLVER
+    return jnp.stack([
+        c.acceleration_w[0] / g,
+        -c.acceleration_w[2] / g,
+        c.pitch_acceleration * c.iyy / (c.mass * g * mac),
+        -a.acceleration_w[2] / g,
+        a.pitch_acceleration * a.iyy / (a.mass * g * mac),
+    ])
+
+
+def _mac(build_parts):
+    """The wing's MAC (m), the pitch conditions' length."""
+    mac = build_parts[1].summary.wing.mac_length
+    return jnp.where(mac > 0, mac, 1.0)
+
+
+def _parts(model, numbers):
+    return [parts(model, numbers, c) for c in ("cruise", "approach")]
+
+
+def residuals(model: YasimModel, x, numbers: Numbers | None = None,
+              rpm_reading: str = "engine") -> jax.Array:
+    """The five conditions (:data:`CONDITIONS`) at ``x = (ln D, ln(D L), alpha rad, tail
+    rad, elevator)``: (5,) dimensionless (see :class:`SolveResult`)."""
+    numbers = model.numbers if numbers is None else numbers
+    x = jnp.asarray(x)
+    bp = _parts(model, numbers)
+    c, a = _runs(model, numbers, x, rpm_reading, bp)
+    return _residual_vector(_mac(bp), c, a)
+
+
+def _bounds(model: YasimModel, numbers: Numbers, dtype):
+    """YASim's box: ln D in ln[1e-6, 1e6], alpha and tail within the 0.175 rad clamps
+    (the tail also inside the hstab's incidence limits, less YASim's probe), elevator
+    within +-1; ln(D L) free."""
+    lo = [math.log(1e-6), -jnp.inf, -ANGLE_CLAMP, -ANGLE_CLAMP, -1.0]
+    hi = [math.log(1e6), jnp.inf, ANGLE_CLAMP, ANGLE_CLAMP, 1.0]
+    lo = [jnp.asarray(v, dtype) for v in lo]
+    hi = [jnp.asarray(v, dtype) for v in hi]
+    tail = [w for w in model.structure.wings if w.kind == "hstab"]
+    if tail:
+        w = tail[0]
+        sec = numbers.sections
+        tmin = sec["incidence-min-deg"][w.incidence_min_row] if w.incidence_min_row >= 0 \
+            else jnp.asarray(-math.radians(20.0), dtype)
+        tmax = sec["incidence-max-deg"][w.incidence_max_row] if w.incidence_max_row >= 0 \
+            else jnp.asarray(math.radians(20.0), dtype)
+        lo[3] = jnp.maximum(lo[3], jnp.asarray(tmin, dtype))
+        hi[3] = jnp.minimum(hi[3], jnp.asarray(tmax, dtype) - ARCMIN)
+    return jnp.stack(lo), jnp.stack(hi)
+
+
+def _start(model, numbers, reading, dtype, bp, n_steps: int = 3):
+    """alpha = tail = elevator = 0; D and L from `n_steps` undamped corrections by YASim's
+    factor formulas (exponent 1 instead of 0.3226)."""
+    glide = jnp.asarray(numbers.cruise["glide-angle"], dtype)
+    zero = jnp.zeros((), dtype)
+
+    def step(_, DL):
+        D, L = DL
+        x = jnp.stack([jnp.log(D), jnp.log(D * L), zero, zero, zero])
+        c, a = _runs(model, numbers, x, reading, bp)
+        fd, fl, _ = _factors(c, a, glide)
+        D = jnp.where(fd > 0, jnp.clip(D * fd, 1e-6, 1e6), D)
+        L = jnp.where(fl > 0, jnp.clip(L * fl, 1e-4, 1e4), L)
+        return D, L
+
+    one = jnp.ones((), dtype)
+    D, L = jax.lax.fori_loop(0, n_steps, step, (one, one))
+    return jnp.stack([jnp.log(D), jnp.log(D * L), zero, zero, zero])
+
+
+def _factors(c: RunLoads, a: RunLoads, glide_cruise):
+    """YASim's drag and lift factors at a pair of runs, and its thrust term."""
+    body_x = c.thrust_b[0]
+    thrust = body_x + c.weight * jnp.sin(glide_cruise) * G_GLIDE
+    den = thrust - c.weight * c.acceleration_w[0]
+    fd = thrust / jnp.where(den == 0, 1.0, den)
+    up = -a.acceleration_w[2]
+    fl = G_SOLVER / (G_SOLVER + up)
+    return fd, fl, thrust
+
+
+def _tolerance(dtype) -> float:
+    """``max |r|`` of a root: 1e-10 in float64, 2e-5 in float32 (the conditions are
+    sums of forces of order the weight, each rounded to a few ulp)."""
+    return 1e-10 if jnp.dtype(dtype) == jnp.float64 else 2e-5
+
+
+def solve_numbers(model: YasimModel, numbers: Numbers, *, rpm_reading: str = "engine",
+                  tol: float | None = None, max_iter: int = 60, x0=None) -> SolveResult:
+    """The traceable solver (no checks, no messages): :func:`solve` without its
+    validation; use it inside ``jit``, ``vmap``, ``grad``."""
+    dtype = jnp.result_type(float)
+    numbers = jax.tree.map(lambda v: jnp.asarray(v, dtype), numbers)
+    tol = _tolerance(dtype) if tol is None else tol
+    consts = jax.lax.stop_gradient(numbers)
+    bp = _parts(model, numbers)  # once: the solution does not enter them
+    bp_c = jax.lax.stop_gradient(bp)
+    mac = _mac(bp_c)
+
+    def r_const(x):
+        return _residual_vector(mac, *_runs(model, consts, x, rpm_reading, bp_c))
+
+    lo, hi = _bounds(model, consts, dtype)
+
+    def project(x):
+        return jnp.clip(x, lo, hi)
+
+    def r_and_jacobian(x):
+        J, r = jax.jacfwd(lambda x: (r_const(x),) * 2, has_aux=True)(x)
+        return r, J
+
+    def evaluate(x):
+        r, J = r_and_jacobian(x)
+        return 0.5 * jnp.sum(r**2), (J.T @ J, J.T @ r, r, J)
+
+    linear = _lm.DenseNormalEquations(floor=1e-9)
+    rtol = _lm.default_tolerance(dtype)
+
+    def cond(s):
+        carry, k = s
+        return (jnp.max(jnp.abs(carry.ne[2])) > tol) & ~carry.converged & (k < max_iter)
+
+    def body(s):
+        carry, k = s
+        return _lm.iterate(carry, evaluate, linear, rtol, 0.1 * rtol, project=project), k + 1
+
+    x_init = _start(model, consts, rpm_reading, dtype, bp_c) if x0 is None else jnp.asarray(x0, dtype)
+    x_init = project(jax.lax.stop_gradient(x_init))
+    n = 5
+    carry = _lm.start(x_init, 1e-3, (jnp.eye(n, dtype=dtype), jnp.zeros(n, dtype),
+                                     jnp.full(n, jnp.inf, dtype), jnp.eye(n, dtype=dtype)))
+    carry, iters = jax.lax.while_loop(cond, body, (carry, jnp.asarray(0)))
+    x_star = jax.lax.stop_gradient(carry.x)
+    J = jax.lax.stop_gradient(carry.ne[3])
+    # the implicit-function theorem: the value x*, the derivative -J^-1 dr/dnumbers
+    c, a = _runs(model, numbers, x_star, rpm_reading, bp)
+    r = _residual_vector(_mac(bp), c, a)
+    x = x_star - jnp.linalg.solve(J, r - jax.lax.stop_gradient(r))
+    converged = jnp.max(jnp.abs(jax.lax.stop_gradient(r))) <= tol
+    return SolveResult(_to_solution(x), r, converged, iters, c, a)
+
+
+class _Static:
+    """A model as a static argument of ``jit``: equal for the same structure and the same
+    concrete numbers (its propulsion is built from them at trace time), so a file parsed
+    twice compiles once."""
+
+    def __init__(self, model):
+        self.model = model
+        leaves = [np.asarray(v) for v in jax.tree.leaves(model.numbers)]
+        digest = hashlib.sha256()
+        for v in leaves:
+            digest.update(str((v.dtype, v.shape)).encode())
+            digest.update(np.ascontiguousarray(v).tobytes())
+        self.key = (model.structure, digest.hexdigest())
+
+    def __hash__(self):
+        return hash(self.key)
+
+    def __eq__(self, other):
+        return isinstance(other, _Static) and other.key == self.key
+
+
+def _static(model) -> _Static:
+    cached = model.__dict__.get("_static")
+    if cached is None:
+        cached = _Static(model)
+        object.__setattr__(model, "_static", cached)
+    return cached
+
+
+@functools.partial(jax.jit, static_argnames=("static", "rpm_reading", "tol", "max_iter"))
+def _solve_jit(static, numbers, rpm_reading, tol, max_iter):
+    return solve_numbers(static.model, numbers, rpm_reading=rpm_reading, tol=tol,
+                         max_iter=max_iter)
+
+
+def solve(model: YasimModel, numbers: Numbers | None = None, *,
+          rpm_reading: str = "engine", tol: float | None = None,
+          max_iter: int = 60) -> SolveResult:
+    """YASim's solver: the five numbers that make the aircraft fly its cruise and approach
+    figures (docs/yasim.md, section 14).
+
+    **Arguments:**
+
+    - `model`: a parsed file (:func:`flightjax.yasim.parse`); it needs a wing and an hstab.
+    - `numbers`: the file's numbers (default the model's): a traced or batched variant
+      (``jax.vmap(lambda n: solve(model, n).solution)(batch)``), differentiable.
+    - `rpm_reading`: ``"engine"`` (default: YASim 2020.3's trim reads a governed
+      propeller's min-rpm/max-rpm as engine rpm, which is how every YASim answer is made)
+      or ``"propeller"`` (the in-flight governor's reading: propeller rpm).
+    - `tol`: ``max |residual|`` of a root (default 1e-10 in float64, 2e-5 in float32).
+    - `max_iter`: Levenberg-Marquardt iterations.
+
+    **Returns:** a :class:`SolveResult` (check `converged`; :func:`failure` gives YASim's
+    message and :func:`diagnose` the unmet condition). Compiled once per file structure.
+    """
+    if rpm_reading not in RPM_READINGS:
+        raise InputError(f"rpm_reading: must be one of {RPM_READINGS}, got {rpm_reading!r}")
+    kinds = {w.kind for w in model.structure.wings}
+    if "wing" not in kinds or "hstab" not in kinds:
+        raise InputError("flightjax.yasim.solve: YASim's solver needs a <wing> and an <hstab> "
+                         "(YASim solves a helicopter otherwise, which flightjax does not)")
+    numbers = model.numbers if numbers is None else numbers
+    return _solve_jit(_static(model), numbers, rpm_reading=rpm_reading, tol=tol,
+                      max_iter=max_iter)
+
+
+# --------------------------------------------------------------------------- reports
+MESSAGES = {
+    "drag_bounds": "Drag factor beyond reasonable bounds.",
+    "lift_bounds": "Lift ratio beyond reasonable bounds.",
+    "aoa": "Cruise AoA > 10 degrees",
+    "tail": "Tail incidence > 10 degrees",
+    "tail_limits": "Tail incidence out of bounds.",
+    "elevator": "Insufficient elevator to trim for approach.",
+    "no_root": "Solution failed to converge!",
+}
+
+
+def _concrete(result: SolveResult):
+    return jax.tree.map(lambda v: np.asarray(v, float), result)
+
+
+def failure(model: YasimModel, result: SolveResult, numbers: Numbers | None = None
+            ) -> str | None:
+    """YASim's failure message for an answer (one, as YASim prints one), or None.
+
+    On a root: YASim's checks after its loop, in its order (drag factor outside 1e-6..1e6,
+    lift ratio outside 1e-4..1e4, ``|cruise AoA|`` or ``|tail|`` >= 10 degrees). Without a
+    root: the message of the bound the answer is stuck on (the elevator at +-1: the
+    tool's "Insufficient elevator"; the tail at the hstab's limit: "Tail incidence out of
+    bounds."), else "Solution failed to converge!". A concrete, unbatched result.
+    """
+    numbers = model.numbers if numbers is None else numbers
+    r = _concrete(result)
+    s = r.solution
+    D, L, aoa, tail, e = (float(s.drag), float(s.lift), float(s.aoa), float(s.tail),
+                          float(s.elevator))
+    if not bool(r.converged):
+        lo, hi = (np.asarray(b, float) for b in _bounds(model, numbers, jnp.float64))
+        if abs(e) >= 1.0 - 1e-9:
+            return MESSAGES["elevator"]
+        tail_on_limit = (tail <= lo[3] + 1e-9 or tail >= hi[3] - 1e-9)
+        if tail_on_limit and max(abs(lo[3]), abs(hi[3])) < ANGLE_CLAMP:
+            return MESSAGES["tail_limits"]
+        return MESSAGES["no_root"]
+    if D < 1e-6 or D > 1e6:
+        return MESSAGES["drag_bounds"]
+    if L < 1e-4 or L > 1e4:
+        return MESSAGES["lift_bounds"]
+    if abs(aoa) >= TEN_DEGREES:
+        return MESSAGES["aoa"]
+    if abs(tail) >= TEN_DEGREES:
+        return MESSAGES["tail"]
+    return None
+
+
+def _unknown_values(s) -> list[str]:
+    return [f"drag factor {float(s.drag):.6g} (Drag Coefficient {1000 * float(s.drag):.3f})",
+            f"lift ratio {float(s.lift):.6g}",
+            f"cruise AoA {math.degrees(float(s.aoa)):.3f} deg",
+            f"tail incidence {math.degrees(float(s.tail)):.3f} deg",
+            f"approach elevator {float(s.elevator):.4f}"]
+
+
+def diagnose(model: YasimModel, result: SolveResult, numbers: Numbers | None = None,
+             rpm_reading: str = "engine") -> list[str]:
+    """What an answer means, as lines of text: each condition that is not met (its size as
+    a force in N or a pitching moment in N m, and the unknown YASim adjusts for it), the
+    unknowns that sit on a bound, the thrust and the airframe's force along the flight
+    path in cruise, and the geared constant-speed propellers whose solver-time speed
+    YASim's ``"engine"`` reading changes (docs/yasim.md, 14.3). A concrete result."""
+    numbers = model.numbers if numbers is None else numbers
+    r = _concrete(result)
+    s = r.solution
+    lines = []
+    g = G_SOLVER
+    mac = float(np.asarray(_mac(_parts(model, jax.tree.map(np.asarray, numbers)))))
+    runs_ = {"cruise": r.cruise, "approach": r.approach}
+    tol = _tolerance(jnp.asarray(r.residuals).dtype) if r.residuals.dtype == np.float32 \
+        else 1e-10
+    for i, ((cond, owner), res) in enumerate(zip(CONDITIONS, r.residuals, strict=True)):
+        run_ = runs_[cond.split()[0]]
+        weight = float(run_.mass) * g
+        if abs(res) <= max(tol, 1e-9):
+            continue
+        if "pitch" in cond:
+            what = f"{res * weight * mac:+.1f} N m of pitching moment (nose up +)"
+        elif "x-force" in cond:
+            what = f"{res * weight:+.1f} N of net force along the flight path"
+        else:
+            what = f"{res * weight:+.1f} N of lift minus weight"
+        lines.append(f"{cond} not met: {what} ({res:+.3g} of the weight{' x MAC' if 'pitch' in cond else ''}); "
+                     f"YASim adjusts the {owner} for it")
+    lo, hi = (np.asarray(b, float) for b in _bounds(model, numbers, jnp.float64))
+    x = np.array([math.log(float(s.drag)), math.log(float(s.drag) * float(s.lift)),
+                  float(s.aoa), float(s.tail), float(s.elevator)])
+    labels = _unknown_values(s)
+    for k in range(5):
+        if x[k] <= lo[k] + 1e-9 or x[k] >= hi[k] - 1e-9:
+            lines.append(f"on its bound: {labels[k]}")
+    c = r.cruise
+    R = np.asarray(_pitch_matrix(jnp.asarray(float(s.aoa))))
+    thrust_path = float((R @ np.asarray(c.thrust_b))[0])
+    aero_path = float((R @ np.asarray(c.aero_b))[0])
+    lines.append(f"cruise: thrust {thrust_path:+.1f} N along the flight path, airframe "
+                 f"{aero_path:+.1f} N ({'forward' if aero_path > 0 else 'drag'}), weight "
+                 f"{float(c.mass) * g:.0f} N")
+    if thrust_path <= 0:
+        lines.append("the cruise thrust is not positive: no drag factor can balance it "
+                     "(YASim: dragFactor < 0)")
+    if aero_path > 0:
+        lines.append("the airframe pushes forward in cruise: YASim's induced-drag term is a "
+                     "forward force proportional to lift (docs/model.md 3.9), and here it "
+                     "exceeds the drag")
+    if rpm_reading == "engine":
+        for t, gear, hi_rpm in _geared_governed(model):
+            lines.append(
+                f"{t}: gear-ratio {gear:g} and max-rpm {hi_rpm:g}: YASim's solver holds the "
+                f"ENGINE at {hi_rpm:g} rpm, the propeller at {gear * hi_rpm:.0f} rpm (in "
+                f"flight its governor holds the PROPELLER at {hi_rpm:g} rpm); "
+                "rpm_reading='propeller' solves with the in-flight reading")
+    return lines
+
+
+def _geared_governed(model: YasimModel):
+    """``(name, gear ratio, max-rpm)`` of each governed propeller with a gear ratio != 1."""
+    out = []
+    props = [t for t in model.structure.thrusters if t.kind == "propeller"]
+    n = model.numbers.propellers
+    for i, t in enumerate(props):
+        gear = float(np.asarray(n["gear-ratio"][i]))
+        if "max-rpm" in t.given and gear != 1.0:
+            out.append((f"propeller[{i}] (line {t.line})", gear,
+                        float(np.asarray(n["max-rpm"][i])) * 30.0 / math.pi))
+    return out
+
+
+class PathResult(NamedTuple):
+    """:func:`yasim_path`: `iterations` run, YASim's `message` (None: the gate opened,
+    YASim goes on to its Newton steps), and the drag factor and lift ratio reached."""
+
+    iterations: int
+    message: str | None
+    drag: float
+    lift: float
+    drag_factor: float
+    lift_factor: float
+
+
+_runs_jit = jax.jit(lambda static, numbers, x, reading: _runs(static.model, numbers, x,
+                                                                reading),
+                    static_argnames=("static", "reading"))
+
+
+def yasim_path(model: YasimModel, *, rpm_reading: str = "engine", max_iter: int = 400,
+               exponent: float = 0.3226) -> PathResult:
+    """The first phase of YASim's own iteration (docs/yasim.md, 14.3), where its failures on
+    the corpus happen: the cruise AoA, tail and elevator held at 0, the drag factor and
+    lift ratio multiplied by their factors to the power 0.3226, until both factors are
+    within 1e-4 of 1 (YASim then starts its Newton steps) or a factor is not positive
+    (YASim stops: "dragFactor < 0 (drag > thrust)" or "liftFactor < 0"). Concrete."""
+    numbers = model.numbers
+    glide = float(np.asarray(numbers.cruise["glide-angle"]))
+    D = L = 1.0
+    static = _static(model)
+    fd = fl = 1.0
+    for k in range(1, max_iter + 1):
+        x = jnp.asarray([math.log(D), math.log(D * L), 0.0, 0.0, 0.0])
+        c, a = _runs_jit(static, numbers, x, rpm_reading)
+        fd, fl, _ = (float(v) for v in _factors(c, a, glide))
+        if fd <= 0:
+            return PathResult(k, "dragFactor < 0 (drag > thrust)", D, L, fd, fl)
+        if fl <= 0:
+            return PathResult(k, "liftFactor < 0", D, L, fd, fl)
+        D *= fd ** exponent
+        L *= fl ** exponent
+        if max(fd, 1 / fd) <= 1.0001 and max(fl, 1 / fl) <= 1.0001:
+            return PathResult(k, None, D, L, fd, fl)
+    return PathResult(max_iter, None, D, L, fd, fl)

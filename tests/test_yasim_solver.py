@@ -1,0 +1,195 @@
+"""YASim's solver (flightjax.yasim.solve) against FlightGear's `yasim` tool, its failures,
+its derivatives and its batches.
+
+Tolerances are the issue's: the drag coefficient and the lift ratio within 1 %, the cruise
+angle of attack and the tail incidence within 0.05 deg, the approach elevator within 0.01.
+The tool's answer is its damped fixed point stopped at accelerations below 1e-4 m/s^2 and
+steps below 1.7e-5 rad, printed to 3 decimals (the angles to 0.01 deg), and its propeller
+trim stops at its torque tolerance (flightjax's is the exact balance): measured, flightjax's
+roots are within 0.22 % and 0.005 deg of the printed answers (docs/yasim.md, 14.4).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import flightjax.yasim as fy
+from flightjax.yasim import _solver
+
+from .yasim_helpers import CORPUS, NAMES, SYNTHETIC, load, load_text, needs_corpus, stored
+
+DRAG_LIFT_RTOL = 0.01
+ANGLE_TOL_DEG = 0.05
+ELEVATOR_TOL = 0.01
+
+#: in the default run: a piston single with a constant-speed propeller (dhc2W), a
+#: business jet (Citation) and a glider (Horsa); the others in the slow set
+DEFAULT = ("dhc2__dhc2W", "Citation-Bravo__fdm-y", "Horsa__horsa-yasim")
+SPITFIRE = "Spitfire__spitfireIIa"
+
+_models: dict = {}
+
+
+def model_of(name, folder="aircraft"):
+    """One parsed model per file for the module (the solver compiles once per file)."""
+    key = (folder, name)
+    if key not in _models:
+        _models[key] = load(CORPUS / folder / f"{name}.xml")
+    return _models[key]
+
+
+def assert_matches_tool(sol: fy.Solution, tool: fy.Solution, what: str):
+    f = lambda x: float(np.asarray(x))  # noqa: E731
+    assert abs(f(sol.drag) / f(tool.drag) - 1) <= DRAG_LIFT_RTOL, (what, "drag", f(sol.drag))
+    assert abs(f(sol.lift) / f(tool.lift) - 1) <= DRAG_LIFT_RTOL, (what, "lift", f(sol.lift))
+    assert abs(math.degrees(f(sol.aoa) - f(tool.aoa))) <= ANGLE_TOL_DEG, (what, "aoa")
+    assert abs(math.degrees(f(sol.tail) - f(tool.tail))) <= ANGLE_TOL_DEG, (what, "tail")
+    assert abs(f(sol.elevator) - f(tool.elevator)) <= ELEVATOR_TOL, (what, "elevator")
+
+
+@needs_corpus
+@pytest.mark.parametrize("name", [n if n in DEFAULT else pytest.param(n, marks=pytest.mark.slow)
+                                  for n in NAMES if n != SPITFIRE])
+def test_solution_matches_the_tool(name):
+    """Every corpus aircraft the tool solves: flightjax's root against its printed answer,
+    and the root is a root (all five conditions met to the tolerance)."""
+    model = model_of(name)
+    res = fy.solve(model)
+    assert bool(res.converged), (name, np.asarray(res.residuals))
+    assert np.max(np.abs(np.asarray(res.residuals))) <= 1e-10
+    assert fy.failure(model, res) is None
+    assert_matches_tool(res.solution, fy.Solution.from_test_output(stored(name, "test")), name)
+
+
+@needs_corpus
+def test_spitfire_is_reported_with_the_cause_and_solves_with_the_in_flight_reading():
+    """The Spitfire IIa: YASim's iteration fails ("dragFactor < 0") because its solver holds
+    the geared Merlin's ENGINE at max-rpm; flightjax's first phase of YASim's iteration
+    fails the same way, the diagnosis names the propeller reading, and with the in-flight
+    reading the file solves to the tool's answer for the file rewritten that way."""
+    model = model_of(SPITFIRE)
+    tool_text = stored(SPITFIRE, "test")
+    assert "SOLUTION FAILURE: dragFactor < 0 (drag > thrust)" in tool_text
+    path = fy.yasim_path(model)
+    assert path.message == "dragFactor < 0 (drag > thrust)"
+    tool_iterations = int(tool_text.split("Iterations        :")[1].split()[0])
+    assert abs(path.iterations - tool_iterations) <= 3  # float32 vs float64 along the path
+    tool_at_failure = fy.Solution.from_test_output(tool_text)
+    assert abs(path.drag / float(tool_at_failure.drag) - 1) < 0.05
+    lines = fy.diagnose(model, fy.solve(model))
+    assert any("ENGINE at 1431 rpm" in line and "rpm_reading='propeller'" in line
+               for line in lines), lines
+    with pytest.warns(fy.YasimWarning, match="reads max-rpm 1431 as the ENGINE speed"):
+        fy.load(CORPUS / "aircraft" / f"{SPITFIRE}.xml")
+    # the in-flight reading: the tool's answer for the file with min/max-rpm rewritten
+    res = fy.solve(model, rpm_reading="propeller")
+    assert bool(res.converged)
+    variant = CORPUS / "out" / "rpm-variants" / f"{SPITFIRE}.engine-rpm.test.txt"
+    assert_matches_tool(res.solution, fy.Solution.from_test_output(variant.read_text()),
+                        "Spitfire, propeller reading")
+    assert fy.yasim_path(model, rpm_reading="propeller").message is None
+
+
+@needs_corpus
+@pytest.mark.slow
+def test_f4u_in_flight_reading_matches_the_rewritten_file():
+    model = model_of("F4U__f4u-yasim")
+    res = fy.solve(model, rpm_reading="propeller")
+    variant = CORPUS / "out" / "rpm-variants" / "F4U__f4u-yasim.engine-rpm.test.txt"
+    assert_matches_tool(res.solution, fy.Solution.from_test_output(variant.read_text()), "F4U")
+
+
+def _replace(numbers, group, d):
+    import dataclasses
+
+    return dataclasses.replace(numbers, **{group: d})
+
+
+def _solution_vector(res):
+    s = res.solution
+    return jnp.stack([s.drag, s.lift, s.aoa, s.tail, s.elevator])
+
+
+@needs_corpus
+def test_gradients_of_the_solution_match_finite_differences():
+    """d(solution)/d(cruise speed, approach speed) by reverse mode (grad) and forward mode
+    (jacfwd) against central differences of the solve. The step (1e-3 m/s on ~20-70 m/s)
+    balances truncation (relative ~1e-7) against the root's 1e-10 residual tolerance
+    amplified by the Jacobian's condition (~1e3): the derivatives agree to ~1e-4."""
+    model = model_of("dhc2__dhc2W")
+    n0 = jax.tree.map(jnp.asarray, model.numbers)
+
+    def vec(speeds):
+        n = _replace(n0, "cruise", {**n0.cruise, "speed": speeds[0]})
+        n = _replace(n, "approach", {**n.approach, "speed": speeds[1]})
+        return _solution_vector(fy.solve(model, n))
+
+    v0 = jnp.array([float(n0.cruise["speed"]), float(n0.approach["speed"])])
+    J_fwd = jax.jacfwd(vec)(v0)
+    J_rev = jax.jacrev(vec)(v0)
+    h = 1e-3
+    J_fd = np.stack([(np.asarray(vec(v0.at[k].add(h))) - np.asarray(vec(v0.at[k].add(-h))))
+                     / (2 * h) for k in range(2)], axis=1)
+    scale = np.abs(J_fd).max(axis=1, keepdims=True) + 1e-12
+    np.testing.assert_allclose(np.asarray(J_fwd) / scale, J_fd / scale, atol=2e-4)
+    np.testing.assert_allclose(np.asarray(J_rev), np.asarray(J_fwd), rtol=1e-9,
+                               atol=1e-12 * float(np.abs(J_fwd).max()))
+    # a faster cruise needs less drag for the same thrust, and less AoA
+    assert J_fd[0, 0] < 0 and J_fd[2, 0] < 0
+
+
+@needs_corpus
+def test_a_batch_of_variants_solves_in_one_call():
+    """vmap over cruise speeds: each lane equals the single solve of that variant."""
+    model = model_of("dhc2__dhc2W")
+    n0 = jax.tree.map(jnp.asarray, model.numbers)
+    speeds = n0.cruise["speed"] * jnp.array([0.9, 1.0, 1.1])
+
+    def one(v):
+        return fy.solve(model, _replace(n0, "cruise", {**n0.cruise, "speed": v}))
+
+    batch = jax.vmap(one)(speeds)
+    assert np.asarray(batch.converged).all()
+    for k in range(3):
+        single = _solution_vector(one(speeds[k]))
+        np.testing.assert_allclose(np.asarray(_solution_vector(batch))[:, k],
+                                   np.asarray(single), rtol=1e-8, atol=1e-11)
+    drag = np.asarray(batch.solution.drag)
+    assert drag[0] > drag[1] > drag[2]
+
+
+def test_no_root_is_reported_with_the_unmet_condition(tmp_path):
+    """The importer's synthetic aircraft windmills its propeller at the cruise throttle
+    (its thrust is negative): FlightGear's tool stops at iteration 1 with "dragFactor < 0
+    (drag > thrust)" (run live: 2020.3.16). flightjax finds no root, the drag factor ends
+    on its lower bound, the diagnosis sizes the unmet cruise x-force and names the
+    negative thrust, YASim's first phase gives YASim's message, and load() refuses it."""
+    model = load_text(SYNTHETIC)
+    res = fy.solve(model)
+    assert not bool(res.converged)
+    assert fy.failure(model, res) == "Solution failed to converge!"
+    lines = fy.diagnose(model, res)
+    assert any(line.startswith("cruise x-force not met") and " N of net force" in line
+               for line in lines), lines
+    assert any(line.startswith("on its bound: drag factor") for line in lines), lines
+    assert any("cruise thrust is not positive" in line for line in lines), lines
+    path = fy.yasim_path(model)
+    assert path.message == "dragFactor < 0 (drag > thrust)" and path.iterations == 1
+    p = tmp_path / "synthetic.xml"
+    p.write_text(SYNTHETIC)
+    with pytest.raises(fy.SolveError, match="cruise x-force not met") as info:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", fy.YasimWarning)
+            fy.load(p)
+    assert info.value.result is not None
+    # the aircraft can still be built with given numbers
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", fy.YasimWarning)
+        ya = fy.load(p, solution="drag=0.01,lift=50")
+    assert ya.solve_result is None
