@@ -26,6 +26,7 @@ FIGURES = {
     "parameter_identification": ["training_flight", "loss_curve", "held_out"],
     "stall_sweeps": ["lift_curve_families", "cl_max_and_gradient", "c172_polars",
                      "c172_stall_speed"],
+    "yasim_solver": ["solution_gradients", "variant_flights", "lift_curve_vs_tool"],
 }
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -106,3 +107,20 @@ def test_stall_sweeps_notebook_figures_change_with_the_data(tmp_path, monkeypatc
     for fig in ("c172_polars", "c172_stall_speed"):
         assert runs[0][fig] != runs[1][fig], f"{fig}.png did not change with the data"
 
+
+
+def test_yasim_solver_notebook(tmp_path, monkeypatch):
+    from .yasim_helpers import AIRCRAFT, CORPUS
+
+    if not AIRCRAFT:
+        pytest.skip(f"the YASim corpus is not at {CORPUS}")
+    monkeypatch.setenv("FLIGHTJAX_YASIM_CORPUS", str(CORPUS))
+    nb, _ = run_notebook("yasim_solver", tmp_path, monkeypatch)
+    check_figures("yasim_solver", nb, tmp_path)
+    text = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code"
+                   for o in c.get("outputs", []))
+    assert "converged True" in text, text
+    # the -g table with flightjax's own solution: within the import's 0.05 g everywhere
+    lift, drag = (float(v) for v in re.search(r"largest difference: lift ([0-9.]+) g, drag "
+                                               r"([0-9.]+) g", text).groups())
+    assert lift <= 0.05 and drag <= 0.05, text

@@ -28,9 +28,10 @@ DRAG_LIFT_RTOL = 0.01
 ANGLE_TOL_DEG = 0.05
 ELEVATOR_TOL = 0.01
 
-#: in the default run: a piston single with a constant-speed propeller (dhc2W), a
-#: business jet (Citation) and a glider (Horsa); the others in the slow set
-DEFAULT = ("dhc2__dhc2W", "Citation-Bravo__fdm-y", "Horsa__horsa-yasim")
+#: in the default run: a piston single with a constant-speed propeller (dhc2W, also the
+#: derivative, batch and table tests' aircraft); the other 16 (jets, gliders, twins,
+#: turboprops) and the Spitfire in the slow set (each compiles its own solver, ~30 s)
+DEFAULT = ("dhc2__dhc2W",)
 SPITFIRE = "Spitfire__spitfireIIa"
 
 _models: dict = {}
@@ -68,6 +69,7 @@ def test_solution_matches_the_tool(name):
 
 
 @needs_corpus
+@pytest.mark.slow
 def test_spitfire_is_reported_with_the_cause_and_solves_with_the_in_flight_reading():
     """The Spitfire IIa: YASim's iteration fails ("dragFactor < 0") because its solver holds
     the geared Merlin's ENGINE at max-rpm; flightjax's first phase of YASim's iteration
@@ -145,6 +147,7 @@ def test_gradients_of_the_solution_match_finite_differences():
 
 
 @needs_corpus
+@pytest.mark.slow
 def test_a_batch_of_variants_solves_in_one_call():
     """vmap over cruise speeds: each lane equals the single solve of that variant."""
     model = model_of("dhc2__dhc2W")
@@ -193,3 +196,26 @@ def test_no_root_is_reported_with_the_unmet_condition(tmp_path):
         warnings.simplefilter("ignore", fy.YasimWarning)
         ya = fy.load(p, solution="drag=0.01,lift=50")
     assert ya.solve_result is None
+
+
+@needs_corpus
+@pytest.mark.slow
+@pytest.mark.parametrize("name", [n for n in NAMES if n != SPITFIRE])
+def test_tables_with_flightjax_solution_match_the_tool(name):
+    """``-g`` and ``-d`` of the aircraft as load() builds it with flightjax's own solution,
+    within the import's tolerances (tests/test_yasim_tables.py)."""
+    from flightjax.yasim import _tables
+
+    from .test_yasim_tables import D_TOL, assert_g_close, tool_rows
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", fy.YasimWarning)
+        ya = fy.load(CORPUS / "aircraft" / f"{name}.xml")
+    assert ya.solve_result is not None and bool(ya.solve_result.converged)
+    assert_g_close(_tables.g_table(ya), tool_rows(stored(name, "g")), f"{name} -g")
+    d, ref = _tables.d_table(ya), tool_rows(stored(name, "d"))
+    np.testing.assert_array_equal(d[:, 0], ref[:, 0])
+    assert np.abs(d[:, 1] - ref[:, 1]).max() <= D_TOL, name
+    report = _tables.format_test_report(ya)
+    iterations = int(report.split("Iterations        :")[1].split()[0])
+    assert 1 <= iterations <= 60
