@@ -619,8 +619,18 @@ def _cell_tolerance(ref):
     return np.maximum(0.5 * 0.1 + 2e-3, 0.005 * np.abs(ref))  # half a print unit, or 0.5 %
 
 
+# in the default run (both altitudes each): a fixed-pitch unboosted piston with the take-off
+# cap (J3Cub), a manual-pitch motor glider (ask21mi), a governed direct-drive piston
+# (dhc2W), a governed geared supercharged piston with the cap (F4U), a governed turboprop
+# (b1900d); the other aircraft (the same engine classes and governor paths) in the slow set
+PROPTEST_DEFAULT = ("J3Cub__Cub_FDM", "flightgear-ask21__ask21mi", "dhc2__dhc2W",
+                    "F4U__f4u-yasim", "b1900d__b1900d")
+
+
 @needs_corpus
-@pytest.mark.parametrize("fname", PROPTEST_FILES or ["(no corpus)"])
+@pytest.mark.parametrize("fname", [
+    f if f.split(".")[0] in PROPTEST_DEFAULT else pytest.param(f, marks=pytest.mark.slow)
+    for f in PROPTEST_FILES] or ["(no corpus)"])
 def test_proptest_tables_match_the_tool(fname):
     """Every cell of both yasim-proptest tables within half a print unit or 0.5 %, with
     YASim's trim loop (method="yasim"); the exact balance (method="solve") within the band
@@ -707,13 +717,26 @@ def _max_thrust(name, method):
     return total / 1000.0
 
 
+# in the default run: a fixed-pitch piston (pa28-161), a governed piston (dhc2W), a geared
+# supercharged twin at part boost (mosquito), a turboprop twin (b1900d), a jet twin
+# (Citation-Bravo), a governed propeller with thrusters (Spitfire), a manual-pitch motor
+# glider with thrusters (ask21mi), a glider without thrusters (Horsa); the other aircraft
+# (the same kinds of thruster) in the slow set
+MAX_THRUST_DEFAULT = ("pa28-161__pa28-161", "dhc2__dhc2W", "mosquito__mosquito-yasim",
+                      "b1900d__b1900d", "Citation-Bravo__fdm-y", "Spitfire__spitfireIIa",
+                      "flightgear-ask21__ask21mi", "Horsa__horsa-yasim")
+
+
 @needs_corpus
-@pytest.mark.parametrize("name", sorted(MAX_THRUST_STATE))
+@pytest.mark.parametrize("name", [
+    n if n in MAX_THRUST_DEFAULT else pytest.param(n, marks=pytest.mark.slow)
+    for n in sorted(MAX_THRUST_STATE)])
 @pytest.mark.parametrize("method", ["solve", "yasim"])
 def test_max_thrust_matches_yasim_test(name, method):
     """The "max thrust" line of ``yasim -test`` to its printed 0.01 kN for all 18 aircraft
-    (the Spitfire's -0.43 kN: a governed propeller trimmed at its max-rpm read as ENGINE
-    rpm, 4.02 kN, plus its two opposed thrusters)."""
+    (8 in the default run, the rest in the slow set; the Spitfire's -0.43 kN: a governed
+    propeller trimmed at its max-rpm read as ENGINE rpm, 4.02 kN, plus its two opposed
+    thrusters)."""
     text = (CORPUS / "out" / f"{name}.test.txt").read_text()
     line = next(ln for ln in text.splitlines() if ln.startswith("max thrust"))
     tool = float(line.split(":")[1].split()[0])
