@@ -100,8 +100,16 @@ def _assert_close(a, b, rtol=RTOL, what=""):
                                    err_msg=f"{what} {name}")
 
 
-@pytest.mark.parametrize("name", ["c172", "glider", "uav"])
-@pytest.mark.parametrize("fleet", [False, True])
+# in the default run: the C172-like in both layouts (coefficients shared by the batch and
+# per aircraft), the glider (no propeller) shared, the UAV (electric motor) per aircraft;
+# the other two combinations in the slow set (each config's own terms and each layout are
+# covered by the default run; tests/test_kernel_oracle.py checks all three configs too)
+_DERIVATIVE_SLOW = {("glider", True), ("uav", False)}
+
+
+@pytest.mark.parametrize("name, fleet", [
+    pytest.param(n, f, marks=pytest.mark.slow) if (n, f) in _DERIVATIVE_SLOW else (n, f)
+    for f in (False, True) for n in ("c172", "glider", "uav")])
 def test_batched_derivative_matches_state_derivative(name, fleet):
     rng = np.random.default_rng(1)
     ac = _with_governor(_config(name))
