@@ -4,8 +4,8 @@ by side in one run (docs/performance.md, "YASim's solver").
 
     python benchmarks/yasim_solve.py [--tool PATH] [--names dhc2__dhc2W ...] [--batch 256]
 
-The corpus is ../shared/yasim (FLIGHTJAX_YASIM_CORPUS overrides it). The tool's `-test`
-also prints its tables (-g at 5000 m, the mass table): its time is an upper bound of its
+The corpus is the folder shared/yasim beside the clone (FLIGHTJAX_YASIM_CORPUS overrides
+it). The tool's `-test` also prints its tables (-g at 5000 m, the mass table): its time is an upper bound of its
 solve; its solve alone is also timed with `-m`, which runs the solver and prints only the
 mass table. float64, one CPU process.
 """

@@ -184,14 +184,12 @@ def yasim_atmosphere(altitude_m) -> Atmosphere:
     if not jnp.issubdtype(z.dtype, jnp.floating):
         z = z.astype(jnp.result_type(float))
     dtype = z.dtype
-    rows = [tuple(jnp.asarray(x, dtype) for x in row) for row in _YASIM_TABLE]
+    table = jnp.asarray(_YASIM_TABLE, dtype)
     # segment k joins rows k and k+1; above row k (k >= 1) the segment moves up, so the
     # first segment also extrapolates below -900 m and the last one above 30785 m
-    lo, hi = rows[0], rows[1]
-    for k in range(1, len(rows) - 1):
-        up = z >= _YASIM_TABLE[k, 0]
-        lo = tuple(jnp.where(up, a, b) for a, b in zip(rows[k], lo, strict=True))
-        hi = tuple(jnp.where(up, a, b) for a, b in zip(rows[k + 1], hi, strict=True))
+    k = jnp.sum(z[..., None] >= table[1:-1, 0], axis=-1)
+    lo = tuple(table[:, i][k] for i in range(4))
+    hi = tuple(table[:, i][k + 1] for i in range(4))
     f = (z - lo[0]) / (hi[0] - lo[0])
     T, p, rho = (lo[i] + f * (hi[i] - lo[i]) for i in (1, 2, 3))
     return Atmosphere(temperature=T, pressure=p, density=rho,

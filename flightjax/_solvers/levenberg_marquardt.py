@@ -124,7 +124,7 @@ def _inf_norm(tree):
 
 
 def iterate(carry: LMCarry, evaluate, linear: NormalEquations, rtol, gtol,
-            project=None, measured=None) -> LMCarry:
+            project=None, measured=None, prescribed=None) -> LMCarry:
     """One Levenberg-Marquardt iteration (see the module docstring).
 
     **Arguments:**
@@ -138,17 +138,26 @@ def iterate(carry: LMCarry, evaluate, linear: NormalEquations, rtol, gtol,
     - `measured`: optional ``x -> part of x`` whose step the stall test measures (default
       all of it); e.g. the fitted parameters without the nuisance parameters, whose
       convergence the predicted decrease covers in the metric of ``H``.
+    - `prescribed`: optional ``(use, x_new)``: where `use` (a () bool) is true, the
+      candidate is `x_new` instead of the damped step's, and it is taken whatever its loss
+      (a start-up phase of problem-specific steps, e.g. the YASim solver's factor
+      corrections, sharing the one evaluation per iteration); no convergence is declared
+      on such a step and the damping is left as it is.
 
     **Returns:** the next carry. An iteration from a converged carry returns it unchanged.
     """
     x, lam, loss, ne, done = carry
     d = linear.solve(ne, lam)
     cand = jax.tree.map(jnp.add, x, d)
+    use = jnp.asarray(False)
+    if prescribed is not None:
+        use, x_new = prescribed
+        cand = jax.tree.map(lambda a, b: jnp.where(use, b, a), cand, x_new)
     if project is not None:
         cand = project(cand)
     loss_new, ne_new = evaluate(cand)
-    first = ~jnp.isfinite(loss)
-    better = jnp.isfinite(loss_new) & (loss_new < loss)
+    first = ~jnp.isfinite(loss) | use
+    better = (jnp.isfinite(loss_new) & (loss_new < loss)) | use
     pick = lambda a, b: jnp.where(better, a, b)  # noqa: E731
     x_next = jax.tree.map(pick, cand, x)
     ne_next = jax.tree.map(pick, ne_new, ne)
@@ -165,5 +174,6 @@ def iterate(carry: LMCarry, evaluate, linear: NormalEquations, rtol, gtol,
                & (_inf_norm(part(d)) <= rtol * (1.0 + _inf_norm(part(x)))))
     small_gradient = linear.cosine(ne_next, loss_next) <= gtol
     converged = ~first & jnp.isfinite(loss_next) & (stalled | small_gradient)
+    # (a prescribed step counts as "first": it never converges and keeps the damping)
     new = LMCarry(x_next, lam_next, loss_next, ne_next, converged)
     return jax.tree.map(lambda old, nxt: jnp.where(done, old, nxt), carry, new)

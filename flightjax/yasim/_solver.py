@@ -116,16 +116,18 @@ class SolveResult(eqx.Module):
       dimensionless: accelerations over g (a force over the weight) and pitch
       accelerations times ``I_yy / (m g MAC)`` (a pitching moment over weight times MAC).
     - `converged`: () bool, ``max |residuals| <= tol``.
-    - `iterations`: () int, Levenberg-Marquardt iterations (each one Jacobian).
-    - `cruise`, `approach`: :class:`RunLoads` of the two runs at the answer.
+    - `iterations`: () int, Levenberg-Marquardt iterations after YASim's
+      :data:`START_STEPS` factor corrections (each iteration one Jacobian).
+
+    The derivatives of `solution` (by the implicit-function theorem) flow to the numbers in
+    both modes; `residuals`, `converged` and `iterations` carry none. The two runs at the
+    answer: :func:`runs` (differentiable).
     """
 
     solution: Solution
     residuals: jax.Array
     converged: jax.Array
     iterations: jax.Array
-    cruise: RunLoads
-    approach: RunLoads
 
 
 # --------------------------------------------------------------------------- one run
@@ -367,26 +369,6 @@ def _bounds(model: YasimModel, numbers: Numbers, dtype):
     return jnp.stack(lo), jnp.stack(hi)
 
 
-def _start(model, numbers, reading, dtype, bp, n_steps: int = 3):
-    """alpha = tail = elevator = 0; D and L from `n_steps` undamped corrections by YASim's
-    factor formulas (exponent 1 instead of 0.3226)."""
-    glide = jnp.asarray(numbers.cruise["glide-angle"], dtype)
-    zero = jnp.zeros((), dtype)
-
-    def step(_, DL):
-        D, L = DL
-        x = jnp.stack([jnp.log(D), jnp.log(D * L), zero, zero, zero])
-        c, a = _runs(model, numbers, x, reading, bp)
-        fd, fl, _ = _factors(c, a, glide)
-        D = jnp.where(fd > 0, jnp.clip(D * fd, 1e-6, 1e6), D)
-        L = jnp.where(fl > 0, jnp.clip(L * fl, 1e-4, 1e4), L)
-        return D, L
-
-    one = jnp.ones((), dtype)
-    D, L = jax.lax.fori_loop(0, n_steps, step, (one, one))
-    return jnp.stack([jnp.log(D), jnp.log(D * L), zero, zero, zero])
-
-
 def _factors(c: RunLoads, a: RunLoads, glide_cruise):
     """YASim's drag and lift factors at a pair of runs, and its thrust term."""
     body_x = c.thrust_b[0]
@@ -404,59 +386,100 @@ def _tolerance(dtype) -> float:
     return 1e-10 if jnp.dtype(dtype) == jnp.float64 else 2e-5
 
 
-def solve_numbers(model: YasimModel, numbers: Numbers, *, rpm_reading: str = "engine",
-                  tol: float | None = None, max_iter: int = 60, x0=None) -> SolveResult:
-    """The traceable solver (no checks, no messages): :func:`solve` without its
-    validation; use it inside ``jit``, ``vmap``, ``grad``."""
+#: YASim's factor formulas applied this many times (undamped) before the Newton steps.
+START_STEPS = 3
+
+
+def _root(model, numbers, reading, tol, max_iter):
+    """The Levenberg-Marquardt root of the five conditions (no derivatives):
+    ``(x*, residuals, iterations, Jacobian at x*)``.
+
+    One evaluation per iteration (the residuals, their forward-mode Jacobian and YASim's
+    factors, one compiled copy of the two runs): iteration 0 evaluates the start (D = L =
+    1, AoA = tail = elevator = 0), iterations 1..:data:`START_STEPS` are YASim's factor
+    formulas undamped (D <- D f_D, L <- L f_L: a start near the root), then damped
+    Gauss-Newton steps inside YASim's bounds."""
     dtype = jnp.result_type(float)
-    numbers = jax.tree.map(lambda v: jnp.asarray(v, dtype), numbers)
-    tol = _tolerance(dtype) if tol is None else tol
-    consts = jax.lax.stop_gradient(numbers)
-    bp = _parts(model, numbers)  # once: the solution does not enter them
-    bp_c = jax.lax.stop_gradient(bp)
-    mac = _mac(bp_c)
+    bp = _parts(model, numbers)
+    mac = _mac(bp)
+    glide = jnp.asarray(numbers.cruise["glide-angle"], dtype)
+    lo, hi = _bounds(model, numbers, dtype)
 
-    def r_const(x):
-        return _residual_vector(mac, *_runs(model, consts, x, rpm_reading, bp_c))
-
-    lo, hi = _bounds(model, consts, dtype)
-
-    def project(x):
-        return jnp.clip(x, lo, hi)
-
-    def r_and_jacobian(x):
-        J, r = jax.jacfwd(lambda x: (r_const(x),) * 2, has_aux=True)(x)
-        return r, J
+    def with_factors(x):
+        c, a = _runs(model, numbers, x, reading, bp)
+        fd, fl, _ = _factors(c, a, glide)
+        r = _residual_vector(mac, c, a)
+        return r, (r, jnp.stack([fd, fl]))
 
     def evaluate(x):
-        r, J = r_and_jacobian(x)
-        return 0.5 * jnp.sum(r**2), (J.T @ J, J.T @ r, r, J)
+        J, (r, f) = jax.jacfwd(with_factors, has_aux=True)(x)
+        return 0.5 * jnp.sum(r**2), (J.T @ J, J.T @ r, r, J, f)
+
+    def factor_step(x, f):
+        fd, fl = f[0], f[1]
+        D, L = jnp.exp(x[0]), jnp.exp(x[1] - x[0])
+        D = jnp.where(fd > 0, jnp.clip(D * fd, 1e-6, 1e6), D)
+        L = jnp.where(fl > 0, jnp.clip(L * fl, 1e-4, 1e4), L)
+        return x.at[0].set(jnp.log(D)).at[1].set(jnp.log(D * L))
 
     linear = _lm.DenseNormalEquations(floor=1e-9)
     rtol = _lm.default_tolerance(dtype)
 
     def cond(s):
         carry, k = s
-        return (jnp.max(jnp.abs(carry.ne[2])) > tol) & ~carry.converged & (k < max_iter)
+        return (((jnp.max(jnp.abs(carry.ne[2])) > tol) & ~carry.converged) | (k <= START_STEPS)) \
+            & (k < max_iter + START_STEPS)
 
     def body(s):
         carry, k = s
-        return _lm.iterate(carry, evaluate, linear, rtol, 0.1 * rtol, project=project), k + 1
+        use = (k >= 1) & (k <= START_STEPS)
+        step = (use, factor_step(carry.x, carry.ne[4]))
+        carry = _lm.iterate(carry, evaluate, linear, rtol, 0.1 * rtol,
+                            project=lambda x: jnp.clip(x, lo, hi), prescribed=step)
+        return carry, k + 1
 
-    x_init = _start(model, consts, rpm_reading, dtype, bp_c) if x0 is None else jnp.asarray(x0, dtype)
-    x_init = project(jax.lax.stop_gradient(x_init))
     n = 5
-    carry = _lm.start(x_init, 1e-3, (jnp.eye(n, dtype=dtype), jnp.zeros(n, dtype),
-                                     jnp.full(n, jnp.inf, dtype), jnp.eye(n, dtype=dtype)))
-    carry, iters = jax.lax.while_loop(cond, body, (carry, jnp.asarray(0)))
-    x_star = jax.lax.stop_gradient(carry.x)
-    J = jax.lax.stop_gradient(carry.ne[3])
-    # the implicit-function theorem: the value x*, the derivative -J^-1 dr/dnumbers
-    c, a = _runs(model, numbers, x_star, rpm_reading, bp)
-    r = _residual_vector(_mac(bp), c, a)
-    x = x_star - jnp.linalg.solve(J, r - jax.lax.stop_gradient(r))
-    converged = jnp.max(jnp.abs(jax.lax.stop_gradient(r))) <= tol
-    return SolveResult(_to_solution(x), r, converged, iters, c, a)
+    x0 = jnp.zeros(n, dtype)
+    carry = _lm.start(x0, 1e-3, (jnp.eye(n, dtype=dtype), jnp.zeros(n, dtype),
+                                 jnp.full(n, jnp.inf, dtype), jnp.eye(n, dtype=dtype),
+                                 jnp.ones(2, dtype)))
+    carry, k = jax.lax.while_loop(cond, body, (carry, jnp.asarray(0)))
+    return carry.x, carry.ne[2], k - START_STEPS, carry.ne[3]
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0, 2, 3, 4))
+def _root_x(static, numbers, reading, tol, max_iter):
+    x, r, k, _ = _root(static.model, numbers, reading, tol, max_iter)
+    return x, r, k.astype(x.dtype)
+
+
+@_root_x.defjvp
+def _root_x_jvp(static, reading, tol, max_iter, primals, tangents):
+    """The implicit-function theorem: ``dx = -J^-1 (dr/dnumbers . dnumbers)`` at the root
+    (linear in the tangent: reverse mode transposes it)."""
+    (numbers,), (dnumbers,) = primals, tangents
+    model = static.model
+    x, r, k, J = _root(model, numbers, reading, tol, max_iter)
+
+    def r_of(n):
+        bp = _parts(model, n)
+        return _residual_vector(_mac(bp), *_runs(model, n, x, reading, bp))
+
+    _, dr = jax.jvp(r_of, (numbers,), (dnumbers,))
+    dx = -jnp.linalg.solve(J, dr)
+    return (x, r, k.astype(x.dtype)), (dx, jnp.zeros_like(r), jnp.zeros_like(x[0]))
+
+
+def solve_numbers(model: YasimModel, numbers: Numbers, *, rpm_reading: str = "engine",
+                  tol: float | None = None, max_iter: int = 60) -> SolveResult:
+    """The traceable solver (no checks, no messages): :func:`solve` without its
+    validation; use it inside ``jit``, ``vmap``, ``grad``."""
+    dtype = jnp.result_type(float)
+    numbers = jax.tree.map(lambda v: jnp.asarray(v, dtype), numbers)
+    tol = _tolerance(dtype) if tol is None else tol
+    x, r, k = _root_x(_static(model), numbers, rpm_reading, tol, max_iter)
+    converged = jnp.max(jnp.abs(r)) <= tol
+    return SolveResult(_to_solution(x), r, converged, k.astype(jnp.int32))
 
 
 class _Static:
@@ -596,7 +619,8 @@ def diagnose(model: YasimModel, result: SolveResult, numbers: Numbers | None = N
     lines = []
     g = G_SOLVER
     mac = float(np.asarray(_mac(_parts(model, jax.tree.map(np.asarray, numbers)))))
-    runs_ = {"cruise": r.cruise, "approach": r.approach}
+    cruise, approach = _concrete(_runs_at(model, result, rpm_reading))
+    runs_ = {"cruise": cruise, "approach": approach}
     tol = _tolerance(jnp.asarray(r.residuals).dtype) if r.residuals.dtype == np.float32 \
         else 1e-10
     for i, ((cond, owner), res) in enumerate(zip(CONDITIONS, r.residuals, strict=True)):
@@ -619,7 +643,7 @@ def diagnose(model: YasimModel, result: SolveResult, numbers: Numbers | None = N
     for k in range(5):
         if x[k] <= lo[k] + 1e-9 or x[k] >= hi[k] - 1e-9:
             lines.append(f"on its bound: {labels[k]}")
-    c = r.cruise
+    c = cruise
     R = np.asarray(_pitch_matrix(jnp.asarray(float(s.aoa))))
     thrust_path = float((R @ np.asarray(c.thrust_b))[0])
     aero_path = float((R @ np.asarray(c.aero_b))[0])
@@ -671,6 +695,13 @@ class PathResult(NamedTuple):
 _runs_jit = jax.jit(lambda static, numbers, x, reading: _runs(static.model, numbers, x,
                                                                 reading),
                     static_argnames=("static", "reading"))
+
+
+def _runs_at(model, result: SolveResult, rpm_reading):
+    s = result.solution
+    x = jnp.asarray([math.log(float(s.drag)), math.log(float(s.drag) * float(s.lift)),
+                     float(s.aoa), float(s.tail), float(s.elevator)])
+    return _runs_jit(_static(model), model.numbers, x, rpm_reading)
 
 
 def yasim_path(model: YasimModel, *, rpm_reading: str = "engine", max_iter: int = 400,
