@@ -87,8 +87,10 @@ def test_spitfire_is_reported_with_the_cause_and_solves_with_the_in_flight_readi
     lines = fy.diagnose(model, fy.solve(model))
     assert any("ENGINE at 1431 rpm" in line and "rpm_reading='propeller'" in line
                for line in lines), lines
-    with pytest.warns(fy.YasimWarning, match="reads max-rpm 1431 as the ENGINE speed"):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
         fy.load(CORPUS / "aircraft" / f"{SPITFIRE}.xml")
+    assert any("reads max-rpm 1431 as the ENGINE speed" in str(w.message) for w in caught)
     # the in-flight reading: the tool's answer for the file with min/max-rpm rewritten
     res = fy.solve(model, rpm_reading="propeller")
     assert bool(res.converged)
