@@ -221,3 +221,24 @@ def test_tables_with_flightjax_solution_match_the_tool(name):
     report = _tables.format_test_report(ya)
     iterations = int(report.split("Iterations        :")[1].split()[0])
     assert 1 <= iterations <= 60
+
+
+@needs_corpus
+def test_the_cli_test_report_prints_flightjax_solution():
+    """``flightjax yasim FILE -test`` without ``--solution``: the tool's report layout with
+    flightjax's solution (within the tolerances of the tool's) and its iterations."""
+    import subprocess
+    import sys
+
+    name = "dhc2__dhc2W"
+    out = subprocess.run([sys.executable, "-m", "flightjax", "yasim",
+                          str(CORPUS / "aircraft" / f"{name}.xml"), "-test"],
+                         capture_output=True, text=True, timeout=900)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "reads max-rpm" not in out.stderr  # dhc2W's propeller is direct drive
+    ours = fy.Solution.from_test_output(out.stdout)
+    assert_matches_tool(ours, fy.Solution.from_test_output(stored(name, "test")), "cli")
+    iterations = int(out.stdout.split("Iterations        :")[1].split()[0])
+    assert 1 <= iterations <= 60
+    tool_labels = [ln.split(":")[0] for ln in stored(name, "test").splitlines()[:9]]
+    assert [ln.split(":")[0] for ln in out.stdout.splitlines()[:9]] == tool_labels

@@ -398,7 +398,7 @@ def _root(model, numbers, reading, tol, max_iter):
     factors, one compiled copy of the two runs): iteration 0 evaluates the start (D = L =
     1, AoA = tail = elevator = 0), iterations 1..:data:`START_STEPS` are YASim's factor
     formulas undamped (D <- D f_D, L <- L f_L: a start near the root), then damped
-    Gauss-Newton steps inside YASim's bounds."""
+    Gauss-Newton steps inside YASim's bounds (docs/model.md, equation 8.3a)."""
     dtype = jnp.result_type(float)
     bp = _parts(model, numbers)
     mac = _mac(bp)
