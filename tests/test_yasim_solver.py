@@ -188,7 +188,8 @@ def test_no_root_is_reported_with_the_unmet_condition(tmp_path):
     assert path.message == "dragFactor < 0 (drag > thrust)" and path.iterations == 1
     p = tmp_path / "synthetic.xml"
     p.write_text(SYNTHETIC)
-    with pytest.raises(fy.SolveError, match="cruise x-force not met") as info:
+    with pytest.raises(fy.SolveError, match="(?s)cruise x-force not met.*YASim's own "
+                       "iteration stops after 1 iteration.*dragFactor < 0") as info:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", fy.YasimWarning)
             fy.load(p)

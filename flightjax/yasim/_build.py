@@ -388,7 +388,7 @@ def load(path: str | os.PathLike, *, solution: Solution | str | None = None,
     """
     import warnings
 
-    from ._solver import _geared_governed, diagnose, failure, solve
+    from ._solver import _geared_governed, diagnose, failure, solve, yasim_path
     from ._xml import YasimWarning
 
     model = parse(path)
@@ -398,6 +398,10 @@ def load(path: str | os.PathLike, *, solution: Solution | str | None = None,
         message = failure(model, result)
         if message is not None:
             lines = diagnose(model, result, rpm_reading=rpm_reading)
+            path_result = yasim_path(model, rpm_reading=rpm_reading)
+            if path_result.message is not None:
+                lines.append(f"YASim's own iteration stops after {path_result.iterations} "
+                             f"iteration(s): {path_result.message}")
             raise SolveError(
                 f"{os.fspath(path)}: YASim's solver: {message}\n  " + "\n  ".join(lines)
                 + "\n  (give solution=... to build the aircraft with other numbers)", result)
