@@ -212,7 +212,9 @@ def test_gradient_with_checkpointing_matches_simulate():
         return jnp.mean((t.p_w - target) ** 2)
 
     g_ref = jax.grad(loss_ref)(ac.surfaces.c0)
-    for every in (None, 10):
+    # checkpointed every 10 steps (the gradient through simulate_batch without
+    # checkpointing is test_kernel_oracle's forward-mode/grad/finite-difference test)
+    for every in (10,):
         g = jax.grad(loss_batch)(ac.surfaces.c0, every)
         np.testing.assert_allclose(g, g_ref, rtol=1e-10, atol=1e-12 * np.max(np.abs(g_ref)))
 

@@ -94,8 +94,11 @@ def test_differentiates_in_both_modes(dhc2):
 
 
 @needs_corpus
+@pytest.mark.slow
 def test_the_readme_yasim_example_runs(tmp_path):
-    """The README's YASim example, run as written beside the corpus's dhc2W.xml."""
+    """The README's YASim example, run as written beside the corpus's dhc2W.xml (a fresh
+    float32 process: its solve, load and trim; the same calls run in float64 in this file
+    and in test_yasim_solver.py in the default run)."""
     import pathlib
     import re
     import subprocess

@@ -120,32 +120,54 @@ def _solution_vector(res):
     return jnp.stack([s.drag, s.lift, s.aoa, s.tail, s.elevator])
 
 
+#: The file's numbers the derivative test varies: (group, key, index or None).
+FIGURES = (("cruise", "speed", None), ("cruise", "alt", None), ("approach", "speed", None),
+           ("approach", "aoa", None), ("airplane", "mass", None),
+           ("sections", "chord", 0), ("sections", "stall.peak", 0))
+
+
+def _with_figures(n0, values):
+    for (group, key, i), v in zip(FIGURES, values, strict=True):
+        d = dict(getattr(n0, group))
+        d[key] = v if i is None else d[key].at[i].set(v)
+        n0 = _replace(n0, group, d)
+    return n0
+
+
 @needs_corpus
 def test_gradients_of_the_solution_match_finite_differences():
-    """d(solution)/d(cruise speed, approach speed) by reverse mode (grad) and forward mode
-    (jacfwd) against central differences of the solve. The step (1e-3 m/s on ~20-70 m/s)
-    balances truncation (relative ~1e-7) against the root's 1e-10 residual tolerance
-    amplified by the Jacobian's condition (~1e3): the derivatives agree to ~1e-4."""
+    """d(solution)/d(file numbers) by forward (jacfwd) and reverse (jacrev) mode against
+    central differences of the solve: the cruise speed and altitude, the approach speed and
+    angle of attack, the empty mass, the wing root's chord (its area) and its stall peak.
+    Compared as elasticities (each input's relative change; the drag factor and the lift
+    ratio relative, the angles and the elevator absolute). The step, 1e-4 of each number,
+    keeps the truncation error near 1e-8 and the root's error (residuals ~1e-13 times a
+    condition number ~1e3) far below; the derivatives agree to 2e-4 of the largest."""
     model = model_of("dhc2__dhc2W")
     n0 = jax.tree.map(jnp.asarray, model.numbers)
 
-    def vec(speeds):
-        n = _replace(n0, "cruise", {**n0.cruise, "speed": speeds[0]})
-        n = _replace(n, "approach", {**n.approach, "speed": speeds[1]})
-        return _solution_vector(fy.solve(model, n))
+    def vec(values):
+        return _solution_vector(fy.solve(model, _with_figures(n0, values)))
 
-    v0 = jnp.array([float(n0.cruise["speed"]), float(n0.approach["speed"])])
-    J_fwd = jax.jacfwd(vec)(v0)
-    J_rev = jax.jacrev(vec)(v0)
-    h = 1e-3
-    J_fd = np.stack([(np.asarray(vec(v0.at[k].add(h))) - np.asarray(vec(v0.at[k].add(-h))))
-                     / (2 * h) for k in range(2)], axis=1)
-    scale = np.abs(J_fd).max(axis=1, keepdims=True) + 1e-12
-    np.testing.assert_allclose(np.asarray(J_fwd) / scale, J_fd / scale, atol=2e-4)
-    np.testing.assert_allclose(np.asarray(J_rev), np.asarray(J_fwd), rtol=1e-9,
-                               atol=1e-12 * float(np.abs(J_fwd).max()))
-    # a faster cruise needs less drag for the same thrust, and less AoA
-    assert J_fd[0, 0] < 0 and J_fd[2, 0] < 0
+    v0 = jnp.stack([getattr(n0, g)[k] if i is None else getattr(n0, g)[k][i]
+                    for g, k, i in FIGURES])
+    J_fwd = np.asarray(jax.jacfwd(vec)(v0))
+    J_rev = np.asarray(jax.jacrev(vec)(v0))
+    x0 = np.asarray(vec(v0))
+    h = 1e-4 * np.abs(np.asarray(v0))
+    J_fd = np.stack([(np.asarray(vec(v0.at[k].add(h[k]))) - np.asarray(vec(v0.at[k].add(-h[k]))))
+                     / (2 * h[k]) for k in range(len(FIGURES))], axis=1)
+    row = np.array([abs(x0[0]), abs(x0[1]), 1.0, 1.0, 1.0])[:, None]
+    col = np.abs(np.asarray(v0))[None, :]
+    E_fwd, E_fd, E_rev = (J * col / row for J in (J_fwd, J_fd, J_rev))
+    assert np.all(np.isfinite(E_fwd))
+    np.testing.assert_allclose(E_fwd, E_fd, atol=2e-4 * np.abs(E_fd).max())
+    np.testing.assert_allclose(E_rev, E_fwd, rtol=1e-9, atol=1e-12 * np.abs(E_fwd).max())
+    # physics: a faster published cruise needs less drag for the same thrust, and less AoA;
+    # a heavier aircraft needs more lift (the lift ratio rises)
+    assert J_fd[0, 0] < 0 and J_fd[2, 0] < 0 and J_fd[1, 4] > 0
+    # every number moves the solution (each column is a real dependence)
+    assert np.all(np.abs(E_fd).max(axis=0) > 1e-6)
 
 
 @needs_corpus
