@@ -20,7 +20,6 @@ import numpy as np
 import pytest
 
 import flightjax.yasim as fy
-from flightjax.yasim import _solver
 
 from .yasim_helpers import CORPUS, NAMES, SYNTHETIC, load, load_text, needs_corpus, stored
 

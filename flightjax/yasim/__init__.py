@@ -59,10 +59,6 @@ from ._model import Structure as Structure
 from ._model import YasimModel as YasimModel
 from ._model import parse as parse
 from ._model import parse_text as parse_text
-from ._summary import Summary as Summary
-from ._summary import WingSummary as WingSummary
-from ._summary import m_table as m_table
-from ._summary import summary as summary
 from ._solver import CONDITIONS as CONDITIONS
 from ._solver import RunLoads as RunLoads
 from ._solver import SolveResult as SolveResult
@@ -73,6 +69,10 @@ from ._solver import runs as runs
 from ._solver import solve as solve
 from ._solver import solve_numbers as solve_numbers
 from ._solver import yasim_path as yasim_path
+from ._summary import Summary as Summary
+from ._summary import WingSummary as WingSummary
+from ._summary import m_table as m_table
+from ._summary import summary as summary
 from ._tables import d_table as d_table
 from ._tables import format_d_table as format_d_table
 from ._tables import format_g_table as format_g_table

@@ -26,11 +26,11 @@ from .._physics.aircraft import Aircraft
 from .._physics.control_map import CHANNELS, ControlMap
 from .._physics.surface import YASIM_TERMS, Surface
 from .._validation import InputError, is_concrete
-from ._controls import ELEVATOR_TRIM, channel_of, configuration_values, evaluate
+from ._controls import channel_of, configuration_values, evaluate
 from ._geometry import YASIM_TO_FRD, apply_solution, surface_layout, surfaces
 from ._mass import mass_model
-from ._propulsion import propulsion
 from ._model import Numbers, YasimModel, array_namespace, parse
+from ._propulsion import propulsion
 from ._summary import summary
 
 __all__ = ["Solution", "YasimAircraft", "SolveError", "build", "load", "control_map",
@@ -181,7 +181,8 @@ def control_map(model: YasimModel, numbers: Numbers | None = None,
         invert=tuple(m.invert for m in ctl.mappings),
         split=tuple(m.split for m in ctl.mappings),
         output=tuple(m.output for m in ctl.mappings), n_outputs=len(ctl.outputs),
-        surface_parts=routes, incidence_range=inc_range, thruster_parts=_thruster_parts(model.structure))
+        surface_parts=routes, incidence_range=inc_range,
+        thruster_parts=_thruster_parts(model.structure))
 
 
 #: YASim's controls of propellers, jets and thrusters -> the kernel's propulsion control
@@ -388,7 +389,7 @@ def load(path: str | os.PathLike, *, solution: Solution | str | None = None,
     """
     import warnings
 
-    from ._solver import _geared_governed, diagnose, failure, solve, yasim_path
+    from ._solver import diagnose, failure, rpm_reading_notes, solve, yasim_path
     from ._xml import YasimWarning
 
     model = parse(path)
@@ -407,14 +408,9 @@ def load(path: str | os.PathLike, *, solution: Solution | str | None = None,
                 + "\n  (give solution=... to build the aircraft with other numbers)", result)
         solution = result.solution
         if rpm_reading == "engine":
-            for name, gear, rpm in _geared_governed(model):
-                warnings.warn(
-                    f"{os.path.basename(os.fspath(path))}: {name}: gear-ratio {gear:g}: "
-                    f"YASim's solver reads max-rpm {rpm:g} as the ENGINE speed (the "
-                    f"propeller turns at {gear * rpm:.0f} rpm in the solver's runs; in "
-                    f"flight at {rpm:g}); the solution reproduces YASim's, "
-                    "rpm_reading='propeller' gives the in-flight reading's",
-                    YasimWarning, stacklevel=2)
+            for note in rpm_reading_notes(model):
+                warnings.warn(f"{os.path.basename(os.fspath(path))}: {note}", YasimWarning,
+                              stacklevel=2)
     elif isinstance(solution, str):
         solution = Solution.parse(solution)
     return YasimAircraft(aircraft=build(model, solution, configuration), solution=solution,

@@ -26,7 +26,6 @@ modes, and the whole solve ``vmap``-s over variants of the numbers.
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import hashlib
 import math
@@ -42,21 +41,17 @@ from .._physics.atmosphere import Air, yasim_atmosphere
 from .._physics.control_map import outputs
 from .._physics.controls import Controls
 from .._physics.derivative import aircraft_loads
-from .._physics.engine import (
-    EngineControls,
-    YasimPistonEngine,
-    YasimTurbineEngine,
-    yasim_charge_target,
-    yasim_n2_target,
-)
-from .._physics.jet import JetControls, JetState, jet_direction, jet_step
-from .._physics.prop_engine import READINGS, YasimPropState, integrate, stabilize
+from .._physics.jet import JetState, jet_direction, jet_step
+from .._physics.prop_engine import READINGS, integrate
+from .._physics.rotations import quat_from_euler, quat_to_matrix
 from .._physics.state import State
 from .._physics.thruster import thruster_thrust
 from .._solvers import levenberg_marquardt as _lm
 from .._validation import InputError
 from ._build import Solution, assemble, parts
 from ._model import Numbers, YasimModel
+from ._summary import summary
+from ._tables import THRUSTER_DEFAULTS, _airframe, engine_controls, jet_controls, trim_propeller
 
 __all__ = ["SolveResult", "RunLoads", "solve", "solve_numbers", "residuals", "failure",
            "diagnose", "yasim_path", "RPM_READINGS", "CONDITIONS"]
@@ -131,21 +126,14 @@ class SolveResult(eqx.Module):
 
 
 # --------------------------------------------------------------------------- one run
-def _pitch_matrix(aoa):
-    """Body (FRD) -> world (NED) rotation of a nose-up pitch by `aoa`."""
-    c, s = jnp.cos(aoa), jnp.sin(aoa)
-    z, o = jnp.zeros_like(c), jnp.ones_like(c)
-    return jnp.stack([jnp.stack([c, z, s]), jnp.stack([z, o, z]), jnp.stack([-s, z, c])])
+def _pitched(aoa):
+    """``q_wb`` of a nose-up pitch by `aoa` (rad), wings level, heading north."""
+    zero = jnp.zeros_like(aoa)
+    return quat_from_euler(zero, aoa, zero)
 
 
 def _element(tree, i):
     return jax.tree.map(lambda x: x[i], tree)
-
-
-_ENGINE_DEFAULTS = {"throttle": 0.0, "mixture": 0.0, "condition": 1.0, "boost": 1.0,
-                    "wastegate": 1.0, "magnetos": 0.0, "starter": 0.0, "pitch_command": 0.0,
-                    "prop_feather": 0.0, "reheat": 0.0, "thrust_vector": 0.0,
-                    "reverse_thrust": 0.0, "advance": 0.0}
 
 
 def thruster_controls(ac: Aircraft) -> dict:
@@ -154,22 +142,12 @@ def thruster_controls(ac: Aircraft) -> dict:
     cm = ac.control_map
     left, _ = outputs(cm, Controls().channels(), ())
     counts = {"propellers": ac.n_propellers, "jets": ac.n_jets, "thrusters": ac.n_thrusters}
-    out = {kind: [dict(_ENGINE_DEFAULTS) for _ in range(n)] for kind, n in counts.items()}
+    out = {kind: [dict(THRUSTER_DEFAULTS) for _ in range(n)] for kind, n in counts.items()}
     for (kind, field), (routed, lo, hi) in cm.thruster_parts.items():
         for i, o in enumerate(routed):
             if o >= 0:
                 out[kind][i][field] = jnp.clip(left[o], lo, hi)
     return out
-
-
-def _engine_controls(c, magnetos=None):
-    return EngineControls(c["throttle"], c["mixture"], c["condition"], c["boost"],
-                          c["wastegate"], c["magnetos"] if magnetos is None else magnetos,
-                          c["starter"])
-
-
-def _jet_controls(c):
-    return JetControls(c["throttle"], c["reheat"], c["thrust_vector"], c["reverse_thrust"])
 
 
 def speed_settings(model: YasimModel, numbers: Numbers, controls: dict) -> list:
@@ -210,15 +188,8 @@ def _thrust(model, numbers, ac: Aircraft, air: Air, wind_b, cg_b, jet_states, re
         p, e = _element(ac.propellers, i), _element(ac.engines, i)
         c = ctl["propellers"][i]
         v = -jnp.dot(wind_b, p.axis_b)
-        ec = _engine_controls(c, magnetos=3.0)
-        r = stabilize(p, e, ec, v, air, speed_setting=settings[i],
-                      pitch_command=c["pitch_command"], reading=reading)
-        st = YasimPropState(r.omega_engine, r.J)
-        if isinstance(e, YasimTurbineEngine):
-            st = st._replace(n2=yasim_n2_target(e, ec, r.omega_engine, air))
-        if isinstance(e, YasimPistonEngine):
-            st = st._replace(charge=yasim_charge_target(e, ec, r.omega_engine)[1])
-        _, out = integrate(p, e, st, _engine_controls(c), v, air, RUN_DT,
+        st, _ = trim_propeller(p, e, c, v, air, settings[i], reading=reading)
+        _, out = integrate(p, e, st, engine_controls(c), v, air, RUN_DT,
                            speed_setting=settings[i], pitch_command=c["pitch_command"])
         add(out.thrust * p.axis_b, p.position_b, out.reaction_torque * p.axis_b)
         tx = tx + out.thrust * p.axis_b[0]
@@ -227,9 +198,9 @@ def _thrust(model, numbers, ac: Aircraft, air: Air, wind_b, cg_b, jet_states, re
         j = _element(ac.jets, i)
         c = ctl["jets"][i]
         v = -jnp.dot(wind_b, j.axis_b)
-        st, _ = jet_step(j, jet_states[i], _jet_controls(c), v, air, 3600.0)
+        st, _ = jet_step(j, jet_states[i], jet_controls(c), v, air, 3600.0)
         d = jnp.stack(jet_direction(j.axis_b, j.rotate, c["thrust_vector"]))
-        st, thrust = jet_step(j, st, _jet_controls(c), v, air, RUN_DT)
+        st, thrust = jet_step(j, st, jet_controls(c), v, air, RUN_DT)
         new_states.append(st)
         add(thrust * d, j.position_b)
         tx = tx + thrust * d[0]
@@ -241,23 +212,17 @@ def _thrust(model, numbers, ac: Aircraft, air: Air, wind_b, cg_b, jet_states, re
     return F, M, tx, new_states
 
 
-def _airframe(ac: Aircraft) -> Aircraft:
-    return dataclasses.replace(ac, propellers=None, engines=None, jets=None, thrusters=None,
-                               propeller_names=(), jet_names=(), thruster_names=())
-
-
 def _fly(model, numbers, ac: Aircraft, aoa, speed, glide, altitude, reading):
     """The physics of one run: the aircraft `ac` pitched by `aoa`, at `speed` (m/s) with the
     glide angle as a sideslip, at `altitude` (m); vmapped over the two configurations."""
     mp = ac.mass_properties()
     dtype = mp.mass.dtype
-    R = _pitch_matrix(aoa)
+    q = _pitched(aoa)
+    R = quat_to_matrix(q)
     v_w = jnp.stack([speed * jnp.cos(glide), speed * jnp.sin(glide), jnp.zeros_like(speed)])
     wind_b = R.T @ (-v_w)
     atm = yasim_atmosphere(altitude)
     air = Air(atm.density, atm.pressure, atm.temperature)
-    q = jnp.stack([jnp.cos(aoa / 2), jnp.zeros_like(aoa), jnp.sin(aoa / 2),
-                   jnp.zeros_like(aoa)])
     zero3 = jnp.zeros(3, dtype)
     st = State(p_w=jnp.stack([jnp.zeros_like(altitude), jnp.zeros_like(altitude), -altitude]),
                v_w=v_w, q_wb=q, omega_b=zero3, prop_omega=jnp.zeros(0, dtype),
@@ -580,7 +545,7 @@ def failure(model: YasimModel, result: SolveResult, numbers: Numbers | None = No
     D, L, aoa, tail, e = (float(s.drag), float(s.lift), float(s.aoa), float(s.tail),
                           float(s.elevator))
     if not bool(r.converged):
-        lo, hi = (np.asarray(b, float) for b in _bounds(model, numbers, jnp.float64))
+        lo, hi = (np.asarray(b, float) for b in _bounds(model, numbers, jnp.result_type(float)))
         if abs(e) >= 1.0 - 1e-9:
             return MESSAGES["elevator"]
         tail_on_limit = (tail <= lo[3] + 1e-9 or tail >= hi[3] - 1e-9)
@@ -618,15 +583,15 @@ def diagnose(model: YasimModel, result: SolveResult, numbers: Numbers | None = N
     s = r.solution
     lines = []
     g = G_SOLVER
-    mac = float(np.asarray(_mac(_parts(model, jax.tree.map(np.asarray, numbers)))))
+    mac = float(np.asarray(summary(model.structure, numbers, "approach").wing.mac_length))
+    mac = mac if mac > 0 else 1.0  # as _mac
     cruise, approach = _concrete(_runs_at(model, result, rpm_reading))
     runs_ = {"cruise": cruise, "approach": approach}
-    tol = _tolerance(jnp.asarray(r.residuals).dtype) if r.residuals.dtype == np.float32 \
-        else 1e-10
+    tol = _tolerance(jnp.asarray(result.residuals).dtype)
     for i, ((cond, owner), res) in enumerate(zip(CONDITIONS, r.residuals, strict=True)):
         run_ = runs_[cond.split()[0]]
         weight = float(run_.mass) * g
-        if abs(res) <= max(tol, 1e-9):
+        if abs(res) <= tol:
             continue
         if "pitch" in cond:
             what = f"{res * weight * mac:+.1f} N m of pitching moment (nose up +)"
@@ -634,9 +599,10 @@ def diagnose(model: YasimModel, result: SolveResult, numbers: Numbers | None = N
             what = f"{res * weight:+.1f} N of net force along the flight path"
         else:
             what = f"{res * weight:+.1f} N of lift minus weight"
-        lines.append(f"{cond} not met: {what} ({res:+.3g} of the weight{' x MAC' if 'pitch' in cond else ''}); "
+        of = "the weight x MAC" if "pitch" in cond else "the weight"
+        lines.append(f"{cond} not met: {what} ({res:+.3g} of {of}); "
                      f"YASim adjusts the {owner} for it")
-    lo, hi = (np.asarray(b, float) for b in _bounds(model, numbers, jnp.float64))
+    lo, hi = (np.asarray(b, float) for b in _bounds(model, numbers, jnp.result_type(float)))
     x = np.array([math.log(float(s.drag)), math.log(float(s.drag) * float(s.lift)),
                   float(s.aoa), float(s.tail), float(s.elevator)])
     labels = _unknown_values(s)
@@ -644,7 +610,7 @@ def diagnose(model: YasimModel, result: SolveResult, numbers: Numbers | None = N
         if x[k] <= lo[k] + 1e-9 or x[k] >= hi[k] - 1e-9:
             lines.append(f"on its bound: {labels[k]}")
     c = cruise
-    R = np.asarray(_pitch_matrix(jnp.asarray(float(s.aoa))))
+    R = np.asarray(quat_to_matrix(_pitched(jnp.asarray(float(s.aoa)))))
     thrust_path = float((R @ np.asarray(c.thrust_b))[0])
     aero_path = float((R @ np.asarray(c.aero_b))[0])
     lines.append(f"cruise: thrust {thrust_path:+.1f} N along the flight path, airframe "
@@ -658,13 +624,18 @@ def diagnose(model: YasimModel, result: SolveResult, numbers: Numbers | None = N
                      "forward force proportional to lift (docs/model.md 3.9), and here it "
                      "exceeds the drag")
     if rpm_reading == "engine":
-        for t, gear, hi_rpm in _geared_governed(model):
-            lines.append(
-                f"{t}: gear-ratio {gear:g} and max-rpm {hi_rpm:g}: YASim's solver holds the "
-                f"ENGINE at {hi_rpm:g} rpm, the propeller at {gear * hi_rpm:.0f} rpm (in "
-                f"flight its governor holds the PROPELLER at {hi_rpm:g} rpm); "
-                "rpm_reading='propeller' solves with the in-flight reading")
+        lines += rpm_reading_notes(model)
     return lines
+
+
+def rpm_reading_notes(model: YasimModel) -> list[str]:
+    """A sentence per geared governed propeller: how YASim's solver ("engine" reading)
+    turns it, against its in-flight governor (docs/yasim.md, 14.3)."""
+    return [f"{name}: gear-ratio {gear:g}: YASim's solver reads max-rpm {rpm:g} as the "
+            f"ENGINE speed (it holds the ENGINE at {rpm:g} rpm, the propeller at "
+            f"{gear * rpm:.0f} rpm; in flight its governor holds the PROPELLER at {rpm:g} "
+            "rpm); rpm_reading='propeller' solves with the in-flight reading"
+            for name, gear, rpm in _geared_governed(model)]
 
 
 def _geared_governed(model: YasimModel):

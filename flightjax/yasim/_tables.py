@@ -40,7 +40,7 @@ from .._physics.prop_engine import YasimPropState, integrate, stabilize
 from .._physics.state import State
 from .._physics.thruster import thruster_thrust
 from .._validation import InputError
-from ._build import Solution, YasimAircraft, build
+from ._build import YasimAircraft, build
 from ._geometry import YASIM_TO_FRD
 
 __all__ = ["g_table", "d_table", "max_thrust", "format_g_table", "format_d_table",
@@ -55,7 +55,6 @@ G_YASIM = 9.8
 _DT = 1.0 / 30.0
 
 # the tool's procedures, compiled (each is called once per element and table row)
-_stabilize = jax.jit(stabilize, static_argnames=("method", "reading"))
 _integrate = jax.jit(integrate)
 _jet_step = jax.jit(jet_step)
 
@@ -97,6 +96,44 @@ def _aero_rows(ac: Aircraft, aoa, speed, altitude):
 
 
 # --------------------------------------------------------------------------- thrust
+#: A thruster control's value where no output drives it (YASim's): 0, except condition,
+#: boost and wastegate 1.
+THRUSTER_DEFAULTS = {"throttle": 0.0, "mixture": 0.0, "condition": 1.0, "boost": 1.0,
+                     "wastegate": 1.0, "magnetos": 0.0, "starter": 0.0,
+                     "pitch_command": 0.0, "prop_feather": 0.0, "reheat": 0.0,
+                     "thrust_vector": 0.0, "reverse_thrust": 0.0, "advance": 0.0}
+
+
+def engine_controls(c: dict, magnetos=None) -> EngineControls:
+    """:class:`EngineControls` from a thruster's control dict (`magnetos` overrides)."""
+    return EngineControls(c["throttle"], c["mixture"], c["condition"], c["boost"],
+                          c["wastegate"], c["magnetos"] if magnetos is None else magnetos,
+                          c["starter"])
+
+
+def jet_controls(c: dict) -> JetControls:
+    return JetControls(c["throttle"], c["reheat"], c["thrust_vector"], c["reverse_thrust"])
+
+
+def trim_propeller(p, e, c: dict, v_axial, air: Air, setting, *, method: str = "solve",
+                   reading: str = "engine"):
+    """YASim's trim of one propeller (``PropEngine::stabilize``, magnetos 3) at its
+    controls `c` and speed `setting` (rad/s or None), with the engine's lags settled at
+    the trimmed speed: ``(YasimPropState, PropellerTrim)``."""
+    ec = engine_controls(c, magnetos=3.0)
+    r = stabilize(p, e, ec, v_axial, air, speed_setting=setting,
+                  pitch_command=c["pitch_command"], method=method, reading=reading)
+    st = YasimPropState(r.omega_engine, r.J)
+    if isinstance(e, YasimTurbineEngine):
+        st = st._replace(n2=yasim_n2_target(e, ec, r.omega_engine, air))
+    if isinstance(e, YasimPistonEngine):
+        st = st._replace(charge=yasim_charge_target(e, ec, r.omega_engine)[1])
+    return st, r
+
+
+_trim_propeller = jax.jit(trim_propeller, static_argnames=("method", "reading"))
+
+
 class _Thrusters:
     """The thrusters of one aircraft as the tool steps them (numpy floats, YASim order
     within each kind: propellers, jets, thrusters; their force summed)."""
@@ -129,13 +166,9 @@ class _Thrusters:
         cm = build(self.ya.model, sol, "approach", held=configuration,
                    channels=False).control_map
         left, _ = outputs(cm, Controls().channels(), ())
-        defaults = {"throttle": 0.0, "mixture": 0.0, "condition": 1.0, "boost": 1.0,
-                    "wastegate": 1.0, "magnetos": 0.0, "starter": 0.0, "pitch_command": 0.0,
-                    "prop_feather": 0.0, "reheat": 0.0, "thrust_vector": 0.0,
-                    "reverse_thrust": 0.0, "advance": 0.0}
         counts = {"propellers": self.ac.n_propellers, "jets": self.ac.n_jets,
                   "thrusters": self.ac.n_thrusters}
-        out = {kind: [dict(defaults) for _ in range(n)] for kind, n in counts.items()}
+        out = {kind: [dict(THRUSTER_DEFAULTS) for _ in range(n)] for kind, n in counts.items()}
         for (kind, field), (routed, lo, hi) in cm.thruster_parts.items():
             for i, o in enumerate(routed):
                 if o >= 0:
@@ -154,12 +187,6 @@ class _Thrusters:
             return None
         return self.w_min[i] + c["advance"] * (self.w_max[i] - self.w_min[i])
 
-    @staticmethod
-    def _engine_controls(c, magnetos=None):
-        return EngineControls(c["throttle"], c["mixture"], c["condition"], c["boost"],
-                              c["wastegate"], c["magnetos"] if magnetos is None else magnetos,
-                              c["starter"])
-
     def trim(self, air: Air, wind_b, throttle=None):
         """YASim's stabilize() of every thruster at `air` and the body air velocity
         `wind_b` (FRD, m/s); `throttle`: override (the "max thrust" run sets 1). Each
@@ -172,14 +199,7 @@ class _Thrusters:
                 c["throttle"] = throttle
                 self.controls["propellers"][i]["throttle"] = throttle
             v = -float(np.dot(wind_b, np.asarray(p.axis_b)))
-            ec = self._engine_controls(c, magnetos=3.0)
-            r = _stabilize(p, e, ec, v, air, speed_setting=self._setting(i, c),
-                          pitch_command=c["pitch_command"], method="yasim")
-            st = YasimPropState(r.omega_engine, r.J)
-            if isinstance(e, YasimTurbineEngine):
-                st = st._replace(n2=yasim_n2_target(e, ec, r.omega_engine, air))
-            if isinstance(e, YasimPistonEngine):
-                st = st._replace(charge=yasim_charge_target(e, ec, r.omega_engine)[1])
+            st, r = _trim_propeller(p, e, c, v, air, self._setting(i, c), method="yasim")
             self.prop_state[i] = st
             self.trim_thrust_x.append(float(r.thrust) * float(p.axis_b[0]))
         for i, j in enumerate(self.jets):
@@ -187,18 +207,13 @@ class _Thrusters:
             if throttle is not None:
                 c["throttle"] = throttle
             v = -float(np.dot(wind_b, np.asarray(j.axis_b)))
-            self.jet_state[i], F = _jet_step(j, self.jet_state[i], self._jet_controls(c), v,
+            self.jet_state[i], F = _jet_step(j, self.jet_state[i], jet_controls(c), v,
                                              air, 3600.0)
             d = jet_direction(j.axis_b, j.rotate, c["thrust_vector"])
             self.trim_thrust_x.append(float(F) * float(np.asarray(d)[0]))
         if throttle is not None:
             for c in self.controls["thrusters"]:
                 c["throttle"] = throttle
-
-    @staticmethod
-    def _jet_controls(c):
-        return JetControls(c["throttle"], c["reheat"], c["thrust_vector"],
-                           c["reverse_thrust"])
 
     def step(self, air: Air, wind_b) -> np.ndarray:
         """One 1/30 s step of every thruster; their summed force (FRD, N), as the tool
@@ -210,14 +225,14 @@ class _Thrusters:
             v = -float(np.dot(wind_b, axis))
             setting = self._setting(i, c)
             self.prop_state[i], out = _integrate(
-                p, e, self.prop_state[i], self._engine_controls(c), v, air, _DT,
+                p, e, self.prop_state[i], engine_controls(c), v, air, _DT,
                 speed_setting=setting, pitch_command=c["pitch_command"])
             total += float(out.thrust) * axis
         for i, j in enumerate(self.jets):
             c = self.controls["jets"][i]
             axis = np.asarray(j.axis_b)
             v = -float(np.dot(wind_b, axis))
-            self.jet_state[i], F = _jet_step(j, self.jet_state[i], self._jet_controls(c), v,
+            self.jet_state[i], F = _jet_step(j, self.jet_state[i], jet_controls(c), v,
                                             air, _DT)
             d = np.asarray(jet_direction(j.axis_b, j.rotate, c["thrust_vector"]))
             total += float(F) * d
