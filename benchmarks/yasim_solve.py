@@ -5,9 +5,9 @@ by side in one run (docs/performance.md, "YASim's solver").
     python benchmarks/yasim_solve.py [--tool PATH] [--names dhc2__dhc2W ...] [--batch 256]
 
 The corpus is the folder shared/yasim beside the clone (FLIGHTJAX_YASIM_CORPUS overrides
-it). The tool's `-test` also prints its tables (-g at 5000 m, the mass table): its time is an upper bound of its
-solve; its solve alone is also timed with `-m`, which runs the solver and prints only the
-mass table. float64, one CPU process.
+it). The tool's `-test` also prints its tables (-g at 5000 m, the mass table): its time is
+an upper bound of its solve; its solve alone is also timed with `-m`, which runs the
+solver and prints only the mass table. float64, one CPU process.
 """
 
 from __future__ import annotations
@@ -25,7 +25,6 @@ import jax
 jax.config.update("jax_enable_x64", True)
 
 import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
 
 import flightjax.yasim as fy  # noqa: E402
 

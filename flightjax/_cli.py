@@ -453,7 +453,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_config_reference)
 
     def flight_args(p):
-        p.add_argument("config", help="aircraft config: TOML, or a YASim .xml file (solved, or --solution)")
+        p.add_argument("config", help="aircraft config: TOML, or a YASim .xml file "
+                            "(solved, or --solution)")
         p.add_argument("--airspeed", type=float, default=None,
                        help="true airspeed, m/s (default: the config's cruise speed)")
         p.add_argument("--altitude", type=float, default=None,
@@ -480,7 +481,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_trim)
 
     p = sub.add_parser("polar", help="table of CL, CD, Cm against angle of attack")
-    p.add_argument("config", help="aircraft config: TOML, or a YASim .xml file (solved, or --solution)")
+    p.add_argument("config", help="aircraft config: TOML, or a YASim .xml file "
+                            "(solved, or --solution)")
     p.add_argument("--alpha-min", type=float, default=-10.0, help="deg")
     p.add_argument("--alpha-max", type=float, default=30.0, help="deg")
     p.add_argument("--alpha-step", type=float, default=1.0, help="deg")
@@ -490,7 +492,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_polar)
 
     p = sub.add_parser("fit", help="fit coefficients to recorded flights (CSV or NPZ)")
-    p.add_argument("config", help="aircraft config (TOML, or YASim .xml with --solution): the starting point")
+    p.add_argument("config", help="aircraft config (TOML, or a YASim .xml file, solved or "
+                   "--solution): the starting point")
     p.add_argument("data", nargs="+", help="flight data files (flightjax CSV or NPZ)")
     p.add_argument("--fit", action="append", required=True, metavar="PATTERN",
                    help="coefficients to fit, e.g. 'wing*.c0' or 'prop.J0' (repeatable; "
@@ -522,7 +525,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_fit)
 
     p = sub.add_parser("info", help="mass, CG, inertia, surfaces and propeller calibration")
-    p.add_argument("config", help="aircraft config: TOML, or a YASim .xml file (solved, or --solution)")
+    p.add_argument("config", help="aircraft config: TOML, or a YASim .xml file "
+                            "(solved, or --solution)")
     p.set_defaults(func=cmd_info)
 
     p = sub.add_parser(

@@ -42,6 +42,7 @@ from .rigid_body import angular_acceleration
 from .rotations import quat_derivative, quat_normalize, quat_to_matrix
 from .state import State
 from .surface import (
+    SurfaceActuators,
     SurfaceCoefficients,
     SurfaceFrames,
     prepare_surfaces,
