@@ -168,7 +168,8 @@ def main(argv=None):
             extra = (f"; first fit {min(x['first'] for x in o):.2f} s -> "
                      f"{min(x['first'] for x in n):.2f} s")
         rows.append((w, bo, bn, o[0]["unit"], speedup, extra))
-    print(f"{'measurement':12s} {args.old:>14s} {args.new:>14s}  unit              speed-up (new vs old)")
+    print(f"{'measurement':12s} {args.old:>14s} {args.new:>14s}  unit"
+          "              speed-up (new vs old)")
     for w, bo, bn, unit, speedup, extra in rows:
         print(f"{w:12s} {bo:14.4g} {bn:14.4g}  {unit:16s}  x{speedup:.2f}{extra}")
     if args.out:

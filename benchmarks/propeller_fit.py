@@ -239,7 +239,8 @@ def write_report(path, cases, skipped, fits, steps, seconds, loss_drop):
         "peak efficiency J C_T / C_P exceeds 1 are physically inconsistent (flagged **eta>1**, "
         "left out of the medians).",
         "",
-        "**Model.** docs/model.md section 4.1 (`flightjax.propeller_forces`), evaluated at D = 1 m, "
+        "**Model.** docs/model.md section 4.1 (`flightjax.propeller_forces`), "
+        "evaluated at D = 1 m, "
         "1 rev/s, rho = 1, so thrust = C_T and 2 pi torque = C_P; J0 and F0 are J0/D and "
         "F0/D^2. Three fits per table: n = 8 with r = 0.75 R fixed (the main columns: J0, "
         "F0, eta_c and errors); n = 8 with r free; n = 4 (YASim's shipped exponent) with "

@@ -560,7 +560,8 @@ def work_profile(batches, n_steps, dump_dir):
             return jax.block_until_ready(
                 fj.simulate_batch(ac, s0, DT, steps, tr.controls, save_every=10))
 
-        r = {"batch": B, "chunk": fj._rollout.batch.DEFAULT_CHUNK, **_profile_one(run, dump_dir, steps)}
+        r = {"batch": B, "chunk": fj._rollout.batch.DEFAULT_CHUNK,
+             **_profile_one(run, dump_dir, steps)}
         rows.append(r)
         print(f"  profile batch {B}: {r['kernels_per_step']:.0f} kernels/step, "
               f"{100 * r['kernel_s'] / r['loop_span_s']:.0f} % of the loop inside kernels",

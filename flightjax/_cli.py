@@ -61,14 +61,9 @@ def _load(path: str, x64: bool, args=None):
         jax.config.update("jax_enable_x64", True)
     if str(path).lower().endswith(".xml"):
         from . import yasim
-        from ._io.config import AircraftConfig
 
         ya = yasim.load(path, solution=_yasim_solution(args), rpm_reading=_rpm_reading(args))
-        cruise = ya.model.numbers.cruise
-        return AircraftConfig(aircraft=ya.aircraft, name=os.path.basename(path)[:-4],
-                              cruise_speed=float(np.asarray(cruise["speed"])),
-                              cruise_altitude=float(np.asarray(cruise["alt"])),
-                              stall_alpha=None, description={})
+        return ya.as_config(name=os.path.basename(path)[:-4])
     from ._io.config import load_aircraft
 
     return load_aircraft(path)

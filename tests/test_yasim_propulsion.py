@@ -506,8 +506,12 @@ def test_simulate_an_aircraft_with_yasim_elements():
     g = eqx.filter_jit(eqx.filter_grad(
         lambda a: fj.simulate_step(a, st, 0.01, c.at(0)).v_w[0]))(ac)
     assert all(np.all(np.isfinite(np.asarray(x))) for x in jax.tree.leaves(g))
-    with pytest.raises(InputError, match="cannot express"):
-        fj.format_aircraft(ac)
+    # the config form holds every YASim element (a contra pair, gears, turbo engines, the
+    # jet, the thruster): saved and loaded, the same aircraft leaf for leaf
+    back = fj.parse_aircraft(fj.format_aircraft(ac)).aircraft
+    assert jax.tree.structure(back) == jax.tree.structure(ac)
+    for x, y in zip(jax.tree.leaves(back), jax.tree.leaves(ac), strict=True):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
 
 
 def test_the_kernels_check_grads_in_both_modes():

@@ -16,22 +16,40 @@ The format is documented key by key in ``docs/config-reference.md``.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import tomllib
 from dataclasses import dataclass
 from typing import Any
 
+import equinox as eqx
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from .._physics.aircraft import Aircraft
+from .._physics.control_map import ControlMap
 from .._physics.controls import SURFACE_CHANNELS
-from .._physics.engine import PistonEngine
+from .._physics.engine import (
+    PistonEngine,
+    YasimElectricEngine,
+    YasimPistonEngine,
+    YasimTurbineEngine,
+)
+from .._physics.jet import Jet
 from .._physics.propeller import Propeller
-from .._physics.surface import Surface
+from .._physics.surface import YASIM_TERMS, Surface
+from .._physics.thruster import Thruster
 from .._validation import InputError
-from .config_schema import SCHEMA, SECTION_KINDS, Field, validate_document
+from .config_schema import (
+    ENGINE_TABLES,
+    INCIDENCE_RANGE,
+    SCHEMA,
+    SECTION_KINDS,
+    Field,
+    validate_document,
+)
 
 __all__ = ["ConfigError", "AircraftConfig", "load_aircraft", "parse_aircraft",
            "save_aircraft", "format_aircraft", "parse_config", "build_aircraft"]
@@ -116,9 +134,80 @@ def _unique_names(desc: dict, kinds: tuple[str, ...], problems: list[str]) -> No
                 names[item["name"]] = path
 
 
+_ROUTES = ("flap_output", "slat_output", "spoiler_output", "incidence_output")
+
+
+def _check_propulsion(desc: dict, problems: list[str]) -> None:
+    """One engine table per propeller, all of one kind; the turbine's rating given once."""
+    kinds = set()
+    for i, p in enumerate(desc.get("propeller", [])):
+        given = [k for k in ENGINE_TABLES if k in p]
+        if not given:
+            problems.append(f"propeller[{i}].engine: missing (required: [propeller.engine], "
+                            "or YASim's [propeller.yasim_piston], [propeller.yasim_turbine] "
+                            "or [propeller.yasim_electric])")
+        elif len(given) > 1:
+            problems.append(f"propeller[{i}]: give exactly one of [propeller.engine], "
+                            "[propeller.yasim_piston], [propeller.yasim_turbine], "
+                            f"[propeller.yasim_electric]; got {len(given)}")
+        kinds.update(given)
+        t = p.get("yasim_turbine")
+        if t is not None and ("altitude_rated" in t) == ("density_rated" in t):
+            problems.append(f"propeller[{i}].yasim_turbine.density_rated: give exactly one "
+                            "of altitude_rated and density_rated")
+    if len(kinds) > 1:
+        problems.append("propeller: all propellers of an aircraft use one kind of engine; "
+                        f"got {', '.join(sorted(kinds))}")
+
+
+def _check_control_map(desc: dict, problems: list[str]) -> None:
+    """Routes name outputs that exist; propulsion routes cover every element of a kind."""
+    cm = desc.get("control_map")
+    surfaces = desc.get("surface", [])
+    if cm is None:
+        for i, s in enumerate(surfaces):
+            for key in (*_ROUTES, "incidence_range"):
+                if key in s:
+                    problems.append(f"surface[{i}].{key}: needs a [control_map]")
+        return
+    n_out = cm["outputs"]
+    for j, m in enumerate(cm["mapping"]):
+        if m["output"] >= n_out:
+            problems.append(f"control_map.mapping[{j}].output: {m['output']} is not an "
+                            f"output (0 .. {n_out - 1})")
+        if m["src0"] == m["src1"]:
+            problems.append(f"control_map.mapping[{j}].src1: must differ from src0 "
+                            f"({m['src0']!r})")
+    for i, s in enumerate(surfaces):
+        for key in _ROUTES:
+            if key in s and s[key][0] >= n_out:
+                problems.append(f"surface[{i}].{key}: {s[key][0]} is not an output "
+                                f"(-1 .. {n_out - 1})")
+    counts = {"propellers": len(desc.get("propeller", [])), "jets": len(desc.get("jet", [])),
+              "thrusters": len(desc.get("thruster", []))}
+    seen = set()
+    for j, r in enumerate(cm["propulsion"]):
+        path = f"control_map.propulsion[{j}]"
+        if (r["kind"], r["control"]) in seen:
+            problems.append(f"{path}: {r['kind']} / {r['control']} routed twice")
+        seen.add((r["kind"], r["control"]))
+        if len(r["outputs"]) != counts[r["kind"]]:
+            problems.append(f"{path}.outputs: one output per element of {r['kind']} "
+                            f"({counts[r['kind']]}), got {len(r['outputs'])}")
+        bad = [o for o in r["outputs"] if not -1 <= o < n_out]
+        if bad:
+            problems.append(f"{path}.outputs: {bad[0]} is not an output (-1 .. {n_out - 1})")
+
+
 def _check_cross_references(desc: dict, problems: list[str]) -> None:
-    for group in (("mass",), ("wing", "surface"), ("propeller",)):
+    for group in (("mass",), ("wing", "surface"), ("propeller",), ("jet",), ("thruster",)):
         _unique_names(desc, group, problems)
+    _check_propulsion(desc, problems)
+    _check_control_map(desc, problems)
+    offset = desc["aircraft"].get("inertia_offset")
+    if offset is not None and not np.allclose(offset, np.transpose(offset), rtol=1e-12,
+                                              atol=0.0):
+        problems.append(f"aircraft.inertia_offset: must be symmetric, got {offset!r}")
     if not desc.get("mass"):
         problems.append("mass: at least one [[mass]] is required")
     for i, item in enumerate(desc.get("surface", [])):
@@ -250,7 +339,8 @@ def _expand_wing(i: int, w: dict) -> tuple[list[Surface], list[str]]:
 def _raw_surface(i: int, s: dict) -> Surface:
     path = f"surface[{i}]"
     coeff = dict(c0=s["c0"], cz=s["cz"], cz0=s["cz0"], control_gain=_control_gain(s["control"]),
-                 name=f"{path} ({s['name']})", **_surface_coefficients(s))
+                 name=f"{path} ({s['name']})", extended=s.get("extended"),
+                 **_surface_coefficients(s), **{k: s[k] for k in YASIM_TERMS if k in s})
     if s.get("axes") is not None:
         return Surface(s["position"], np.asarray(s["axes"], dtype=float), **coeff)
     if s.get("x_axis") is not None:
@@ -262,9 +352,10 @@ def _raw_surface(i: int, s: dict) -> Surface:
 
 def _propeller(i: int, p: dict) -> Propeller:
     kw = dict(position_b=p["position"], axis_b=p["axis"], spin=p["spin"], inertia=p["inertia"],
-              n=p["exponent"], governor_gain=p["governor_gain"],
+              n=p["exponent"], governor_gain=p["governor_gain"], law=p["law"],
+              gear_ratio=p["gear_ratio"], manual_pitch=p["manual_pitch"],
               name=f"propeller[{i}] ({p['name']})")
-    for key in ("J0_fine", "J0_coarse", "J0_feather"):
+    for key in ("J0_fine", "J0_coarse", "J0_feather", "C_max"):
         if p.get(key) is not None:
             kw[key] = p[key]
     if "J0" in p:
@@ -277,6 +368,74 @@ def _propeller(i: int, p: dict) -> Propeller:
                                  radius=p["radius"], density_cruise=p.get("cruise_density"),
                                  altitude_cruise=p.get("cruise_altitude"),
                                  eta_cruise=p["eta_cruise"], **kw)
+
+
+def _engine(i: int, p: dict):
+    """The engine of propeller `i`: flightjax's piston engine or one of YASim's."""
+    name = f"propeller[{i}].engine ({p['name']})"
+    if "engine" in p:
+        return PistonEngine(name=name, **p["engine"])
+    if "yasim_piston" in p:
+        e = p["yasim_piston"]
+        engine = YasimPistonEngine(e["power"], e["omega_rated"], min_throttle=e["min_throttle"],
+                                   turbo_mul=e.get("turbo_mul"),
+                                   wastegate_mp=e.get("wastegate_mp"),
+                                   turbo_lag=e["turbo_lag"], supercharger=e["supercharger"],
+                                   name=name)
+        if "rho_rated" in e:  # the file's value exactly (save_aircraft writes it)
+            engine = eqx.tree_at(lambda x: x.rho_rated, engine,
+                                 jnp.asarray(e["rho_rated"], engine.rho_rated.dtype))
+        if "wastegate_mp" in e and "turbo_mul" not in e:  # read without a turbo too
+            engine = eqx.tree_at(lambda x: x.wastegate_mp, engine,
+                                 jnp.asarray(e["wastegate_mp"], engine.wastegate_mp.dtype))
+        return engine
+    if "yasim_turbine" in p:
+        e = dict(p["yasim_turbine"])
+        return YasimTurbineEngine(e.pop("power"), e.pop("omega_rated"), e.pop("flat_rating"),
+                                  name=name, **e)
+    return YasimElectricEngine(name=name, **p["yasim_electric"])
+
+
+def _stack_engines(engines: list):
+    return type(engines[0]).stack(engines) if engines else None
+
+
+def _jet(i: int, j: dict) -> Jet:
+    kw = {k: v for k, v in j.items() if k not in ("name", "position", "axis")}
+    return Jet(position_b=j["position"], axis_b=j["axis"], name=f"jet[{i}] ({j['name']})",
+               **kw)
+
+
+def _thruster(i: int, t: dict) -> Thruster:
+    return Thruster(t["thrust"], position_b=t["position"], axis_b=t["axis"],
+                    name=f"thruster[{i}] ({t['name']})")
+
+
+def _control_map(desc: dict, n_wing_surfaces: int) -> ControlMap | None:
+    """The [control_map]; the wings' segments (first in the stack) are not driven."""
+    cm = desc.get("control_map")
+    if cm is None:
+        return None
+    maps = cm["mapping"]
+    surfaces = [{}] * n_wing_surfaces + desc.get("surface", [])
+
+    def col(key):
+        return np.array([float(m[key]) for m in maps], dtype=float)
+
+    routes = {part: tuple(tuple(s.get(f"{part}_output", [-1, 0])) for s in surfaces)
+              for part in ("flap", "slat", "spoiler", "incidence")}
+    inc = np.array([s.get("incidence_range", INCIDENCE_RANGE) for s in surfaces],
+                   dtype=float).reshape(len(surfaces), 2)
+    parts = {(r["kind"], r["control"]): (tuple(r["outputs"]), float(r["lo"]), float(r["hi"]))
+             for r in cm["propulsion"]}
+    return ControlMap(
+        channel=tuple((m.get("channel", ""), m["element"]) for m in maps),
+        scale=col("scale"), value=col("value"), active=col("active"), src0=col("src0"),
+        src1=col("src1"), dst0=col("dst0"), dst1=col("dst1"),
+        square=tuple(m["square"] for m in maps), invert=tuple(m["invert"] for m in maps),
+        split=tuple(m["split"] for m in maps), output=tuple(m["output"] for m in maps),
+        n_outputs=cm["outputs"], surface_parts=routes, incidence_range=inc,
+        thruster_parts=parts)
 
 
 def build_aircraft(desc: dict, source: str = "<config>") -> AircraftConfig:
@@ -305,8 +464,9 @@ def _build_aircraft(desc: dict, source: str) -> AircraftConfig:
             surfaces.append(_raw_surface(i, s))
             surface_names.append(s["name"])
         props = [_propeller(i, p) for i, p in enumerate(desc.get("propeller", []))]
-        engines = [PistonEngine(name=f"propeller[{i}].engine ({p['name']})", **p["engine"])
-                   for i, p in enumerate(desc.get("propeller", []))]
+        engines = [_engine(i, p) for i, p in enumerate(desc.get("propeller", []))]
+        jets = [_jet(i, j) for i, j in enumerate(desc.get("jet", []))]
+        thrusters = [_thruster(i, t) for i, t in enumerate(desc.get("thruster", []))]
         info = desc["aircraft"]
         main_wing = desc["wing"][0] if desc.get("wing") else None
         halves = (2 if main_wing["mirror"] else 1) if main_wing else 0
@@ -320,8 +480,18 @@ def _build_aircraft(desc: dict, source: str) -> AircraftConfig:
             masses, positions, names=[m["name"] for m in desc["mass"]],
             surfaces=Surface.stack(surfaces) if surfaces else None,
             propellers=Propeller.stack(props) if props else None,
-            engines=PistonEngine.stack(engines) if engines else None,
-            reference_area=ref_area, reference_chord=ref_chord, reference_span=ref_span,
+            engines=_stack_engines(engines),
+            jets=Jet.stack(jets) if jets else None,
+            thrusters=Thruster.stack(thrusters) if thrusters else None,
+            jet_names=tuple(j["name"] for j in desc.get("jet", [])),
+            thruster_names=tuple(t["name"] for t in desc.get("thruster", [])),
+            control_map=_control_map(desc, len(surfaces) - len(desc.get("surface", []))),
+            inertia_offset_b=(None if info.get("inertia_offset") is None
+                              else np.asarray(info["inertia_offset"], dtype=float)),
+            # float64 arrays, not Python floats: not weakly typed (a weak leaf would make a
+            # loaded aircraft a different jit signature from the same one built in Python)
+            reference_area=np.float64(ref_area), reference_chord=np.float64(ref_chord),
+            reference_span=np.float64(ref_span),
             surface_names=tuple(surface_names),
             propeller_names=tuple(p["name"] for p in desc.get("propeller", [])),
         )
@@ -391,39 +561,18 @@ def _leaf(x) -> Any:
     return a.tolist() if a.ndim else float(a)
 
 
-def _require_config_expressible(aircraft: Aircraft) -> None:
-    """The config format holds flightjax's own propellers and piston engines; YASim's
-    variants (its propeller law, gears, manual pitch, contra pairs, its engines, jets and
-    thrusters) have no keys (yet): say so instead of writing a file that loads differently."""
-    what = []
-    if aircraft.jets is not None:
-        what.append("jets")
-    if aircraft.thrusters is not None:
-        what.append("thrusters")
-    if aircraft.engines is not None and type(aircraft.engines) is not PistonEngine:
-        what.append(f"{type(aircraft.engines).__name__} engines")
-    p = aircraft.propellers
-    if p is not None:
-        if p.law != "note":
-            what.append(f"the propeller law {p.law!r}")
-        for field, neutral in (("gear_ratio", 1.0), ("manual_pitch", 0.0)):
-            if np.any(np.asarray(getattr(p, field)) != neutral):
-                what.append(f"propeller {field}")
-        if np.any(np.isfinite(np.asarray(p.C_max))):
-            what.append("a take-off thrust cap")
-        if np.any(np.asarray(p.spin) == 0):
-            what.append("contra-rotating propellers (spin 0)")
-    if what:
-        raise InputError("aircraft: a flightjax config cannot express " + ", ".join(what)
-                         + " (YASim's elements; keep the aircraft's .xml file)")
-
-
-def format_aircraft(aircraft: Aircraft | AircraftConfig, name: str = "aircraft",
-                   cruise_speed: float | None = None,
-                   cruise_altitude: float | None = None) -> str:
+def format_aircraft(aircraft, name: str = "aircraft", cruise_speed: float | None = None,
+                    cruise_altitude: float | None = None) -> str:
     """Config text for an aircraft: raw masses, surfaces (exact axes, coefficients in the
-    file's units) and propellers (model coefficients), so that loading it gives back the
-    same pytree exactly. Pure: no file is touched."""
+    file's units, YASim's terms), propellers (model coefficients) with their engines, jets,
+    thrusters and the control map, so that loading it gives back the same pytree exactly.
+    Pure: no file is touched.
+
+    `aircraft`: an :class:`Aircraft`, an :class:`AircraftConfig` (its name and cruise point
+    are written) or a loaded YASim aircraft (:class:`flightjax.yasim.YasimAircraft`: its
+    :meth:`~flightjax.yasim.YasimAircraft.as_config`, the file's cruise point)."""
+    if not isinstance(aircraft, Aircraft | AircraftConfig) and hasattr(aircraft, "as_config"):
+        aircraft = aircraft.as_config(name)
     if isinstance(aircraft, AircraftConfig):
         name = aircraft.name
         cruise_speed = aircraft.cruise_speed if cruise_speed is None else cruise_speed
@@ -432,7 +581,6 @@ def format_aircraft(aircraft: Aircraft | AircraftConfig, name: str = "aircraft",
         aircraft = aircraft.aircraft
     if any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(aircraft)):
         raise InputError("aircraft: cannot save a traced aircraft (call outside jit)")
-    _require_config_expressible(aircraft)
     lines = ["# Written by flightjax.save_aircraft: raw surfaces and propeller coefficients.",
              "", "[aircraft]", f"name = {_toml_value(name)}"]
     for key in ("reference_area", "reference_chord", "reference_span"):
@@ -441,12 +589,16 @@ def format_aircraft(aircraft: Aircraft | AircraftConfig, name: str = "aircraft",
         lines.append(f"cruise_speed = {_toml_value(float(cruise_speed))}")
     if cruise_altitude is not None:
         lines.append(f"cruise_altitude = {_toml_value(float(cruise_altitude))}")
+    if aircraft.inertia_offset_b is not None:
+        lines.append(f"inertia_offset = {_toml_value(_leaf(aircraft.inertia_offset_b))}")
+    cm = aircraft.control_map
+    host = jax.tree.map(np.asarray, aircraft)  # index numpy arrays, not device arrays
     for k in range(aircraft.n_masses):
         lines += ["", "[[mass]]", f"name = {_toml_value(aircraft.mass_names[k])}",
                   f"mass = {_toml_value(_leaf(aircraft.masses[k]))}",
                   f"position = {_toml_value(_leaf(aircraft.mass_positions_b[k]))}"]
     for k in range(aircraft.n_surfaces):
-        s = jax.tree.map(lambda x, k=k: x[k], aircraft.surfaces)
+        s = jax.tree.map(lambda x, k=k: x[k], host.surfaces)
         lines += ["", "[[surface]]", f"name = {_toml_value(aircraft.surface_names[k])}",
                   f"position = {_toml_value(_leaf(s.position_b))}",
                   f"axes = {_toml_value(_leaf(s.axes_b))}"]
@@ -455,33 +607,83 @@ def format_aircraft(aircraft: Aircraft | AircraftConfig, name: str = "aircraft",
         lines.append(f"stall_alpha = {_toml_value(_leaf(s.stall_alpha))}")
         lines.append(f"stall_width = {_toml_value(_leaf(s.stall_width))}")
         lines.append(f"stall_peak = {_toml_value(_leaf(s.stall_peak))}")
+        for term, neutral in YASIM_TERMS.items():
+            value = _leaf(getattr(s, term))
+            if value != neutral:
+                lines.append(f"{term} = {_toml_value(value)}")
+        if s.extended:
+            lines.append("extended = true")
+        if cm is not None:
+            for part in ("flap", "slat", "spoiler", "incidence"):
+                route = list(cm.surface_parts.get(part, ((-1, 0),) * aircraft.n_surfaces)[k])
+                if route != [-1, 0]:
+                    lines.append(f"{part}_output = {_toml_value(route)}")
+            rng = _leaf(cm.incidence_range[k])
+            if rng != INCIDENCE_RANGE:
+                lines.append(f"incidence_range = {_toml_value(rng)}")
         for ch, g in zip(SURFACE_CHANNELS, _leaf(s.control_gain), strict=True):
             if g != 0.0:
                 lines += ["[[surface.control]]", f"channel = {_toml_value(ch)}",
                           f"gain = {_toml_value(g)}"]
-    engine_keys = [f.name for f in SCHEMA["propeller.engine"] if f.name != "name"]
+    engine_table = {PistonEngine: "engine", YasimPistonEngine: "yasim_piston",
+                    YasimTurbineEngine: "yasim_turbine", YasimElectricEngine: "yasim_electric"}
     for k in range(aircraft.n_propellers):
-        p = jax.tree.map(lambda x, k=k: x[k], aircraft.propellers)
+        p = jax.tree.map(lambda x, k=k: x[k], host.propellers)
         lines += ["", "[[propeller]]", f"name = {_toml_value(aircraft.propeller_names[k])}",
                   f"position = {_toml_value(_leaf(p.position_b))}",
                   f"axis = {_toml_value(_leaf(p.axis_b))}",
                   f"spin = {_toml_value(int(round(_leaf(p.spin))))}",
-                  f"exponent = {p.n}"]
+                  f"law = {_toml_value(p.law)}", f"exponent = {p.n}"]
         for key, attr in (("radius", "radius"), ("inertia", "inertia"), ("J0", "J0"),
                           ("F0", "F0"), ("eta_cruise", "eta_c"), ("J0_fine", "J0_fine"),
                           ("J0_coarse", "J0_coarse"), ("J0_feather", "J0_feather"),
-                          ("governor_gain", "governor_gain"), ("omega_target", "omega_target")):
+                          ("governor_gain", "governor_gain"), ("omega_target", "omega_target"),
+                          ("gear_ratio", "gear_ratio"), ("manual_pitch", "manual_pitch")):
             lines.append(f"{key} = {_toml_value(_leaf(getattr(p, attr)))}")
+        if math.isfinite(_leaf(p.C_max)):
+            lines.append(f"C_max = {_toml_value(_leaf(p.C_max))}")
         if aircraft.engines is not None:
-            e = jax.tree.map(lambda x, k=k: x[k], aircraft.engines)
-            lines.append("[propeller.engine]")
-            for key in engine_keys:
-                lines.append(f"{key} = {_toml_value(_leaf(getattr(e, key)))}")
+            e = jax.tree.map(lambda x, k=k: x[k], host.engines)
+            lines.append(f"[propeller.{engine_table[type(e)]}]")
+            for f in dataclasses.fields(e):
+                value = _leaf(getattr(e, f.name))
+                if f.name == "supercharger":
+                    value = bool(value)
+                lines.append(f"{f.name} = {_toml_value(value)}")
+    for k in range(aircraft.n_jets):
+        j = jax.tree.map(lambda x, k=k: x[k], host.jets)
+        lines += ["", "[[jet]]", f"name = {_toml_value(aircraft.jet_names[k])}",
+                  f"position = {_toml_value(_leaf(j.position_b))}",
+                  f"axis = {_toml_value(_leaf(j.axis_b))}"]
+        lines += [f"{f.name} = {_toml_value(_leaf(getattr(j, f.name)))}"
+                  for f in dataclasses.fields(j) if f.name not in ("position_b", "axis_b")]
+    for k in range(aircraft.n_thrusters):
+        t = jax.tree.map(lambda x, k=k: x[k], host.thrusters)
+        lines += ["", "[[thruster]]", f"name = {_toml_value(aircraft.thruster_names[k])}",
+                  f"position = {_toml_value(_leaf(t.position_b))}",
+                  f"axis = {_toml_value(_leaf(t.axis_b))}",
+                  f"thrust = {_toml_value(_leaf(t.thrust))}"]
+    if cm is not None:
+        lines += ["", "[control_map]", f"outputs = {cm.n_outputs}"]
+        for m, (channel, element) in enumerate(cm.channel):
+            lines.append("[[control_map.mapping]]")
+            if channel:
+                lines += [f"channel = {_toml_value(channel)}", f"element = {int(element)}"]
+            for key in ("scale", "value", "active", "src0", "src1", "dst0", "dst1"):
+                lines.append(f"{key} = {_toml_value(_leaf(getattr(cm, key)[m]))}")
+            lines += [f"square = {_toml_value(bool(cm.square[m]))}",
+                      f"invert = {_toml_value(bool(cm.invert[m]))}",
+                      f"split = {_toml_value(bool(cm.split[m]))}",
+                      f"output = {int(cm.output[m])}"]
+        for (kind, control), (routed, lo, hi) in cm.thruster_parts.items():
+            lines += ["[[control_map.propulsion]]", f"kind = {_toml_value(kind)}",
+                      f"control = {_toml_value(control)}",
+                      f"outputs = {_toml_value([int(o) for o in routed])}",
+                      f"lo = {_toml_value(float(lo))}", f"hi = {_toml_value(float(hi))}"]
     return "\n".join(lines) + "\n"
 
 
-def save_aircraft(aircraft: Aircraft | AircraftConfig, path: str | os.PathLike,
-                  **kwargs) -> None:
+def save_aircraft(aircraft, path: str | os.PathLike, **kwargs) -> None:
     """Write :func:`format_aircraft` to `path` (atomically: a temporary file is renamed)."""
     text = format_aircraft(aircraft, **kwargs)
     path = os.fspath(path)

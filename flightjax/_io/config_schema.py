@@ -11,7 +11,9 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from .._physics.control_map import CHANNELS as MAP_CHANNELS
 from .._physics.controls import SURFACE_CHANNELS
+from .._physics.surface import YASIM_TERMS
 
 __all__ = ["Field", "SCHEMA", "SECTION_KINDS", "validate_document", "reference_markdown"]
 
@@ -32,11 +34,14 @@ class Field:
     """One key of a config section.
 
     - `kind`: ``str``, ``float``, ``int``, ``bool``, ``vec3``, ``floats2``, ``floats4``,
-      ``matrix3``, ``channel``, ``table`` (a sub-table) or ``tables`` (an array of tables).
+      ``matrix3``, ``channel``, ``choice`` (one of `choices`), ``route`` (two integers:
+      an output and a side), ``ints`` (a list of integers), ``table`` (a sub-table) or
+      ``tables`` (an array of tables).
     - `check`: ``positive``, ``nonnegative``, ``fraction`` (0..1), ``below1`` (0..1),
       ``eta`` (0 < x <= 1), ``spin`` (+1 or -1), ``unit`` (nonzero vector), ``int>=1``,
       ``int>=2``, ``segments`` (1 .. :data:`MAX_SEGMENTS`), ``exponent`` (2 ..
-      :data:`MAX_EXPONENT`) or None.
+      :data:`MAX_EXPONENT`), ``binary`` (0 or 1) or None.
+    - `choices`: the allowed strings of a ``choice``.
     """
 
     name: str
@@ -45,9 +50,44 @@ class Field:
     unit: str = ""
     doc: str = ""
     check: str | None = None
+    choices: tuple[str, ...] = ()
 
 
 F = Field
+
+#: The YASim surface terms: unit and meaning (docs/model.md, section 3.8); every one is
+#: optional and neutral at its default, which keeps the design note's law.
+_TERM_DOCS = {
+    "cx": ("", "Scale of the chordwise force.", "nonnegative"),
+    "cy": ("", "Scale of the spanwise force.", "nonnegative"),
+    "shear": ("rad", "YASim's incidence (plus twist) as a shear of the flow.", None),
+    "shear_tilt": ("", "1: the shear tilts the chordwise force (YASim >= 32); 0: the "
+                   "normal force (YASim's ORIGINAL).", "fraction"),
+    "induced": ("", "YASim's induced-drag factor k (equation 3.9).", None),
+    "flap_lift": ("", "Flap lift increment per unit flap (YASim's flap lift - 1).", None),
+    "flap_drag": ("", "Flap drag factor.", "nonnegative"),
+    "flap_effectiveness": ("", "Flap effectiveness.", "nonnegative"),
+    "slat_alpha": ("rad", "Stall-angle shift of a full slat.", None),
+    "slat_drag": ("", "Slat drag factor.", "nonnegative"),
+    "slat_always": ("", "1: the full slat shift whatever the slat (YASim's ORIGINAL).",
+                    "fraction"),
+    "spoiler_lift": ("", "Stall-factor scale of a full spoiler (any sign).", None),
+    "spoiler_drag": ("", "Spoiler drag factor.", "nonnegative"),
+    "moment_arm": ("m", "Lever of YASim's surface pitching moment.", "nonnegative"),
+    "transonic": ("", "1: Prandtl-Glauert lift factor and wave drag.", "fraction"),
+    "mcrit": ("", "Critical Mach number (with transonic).", "nonnegative"),
+}
+assert set(_TERM_DOCS) == set(YASIM_TERMS)
+
+#: The propulsion controls a [[control_map.propulsion]] route can drive (the kernel's, and
+#: YASim's governor lever ``advance``, which only the YASim tables read).
+PROPULSION_CONTROLS = ("throttle", "prop_speed_target", "prop_feather", "mixture",
+                       "condition", "boost", "wastegate", "magnetos", "starter",
+                       "pitch_command", "reheat", "thrust_vector", "reverse_thrust", "advance")
+PROPULSION_KINDS = ("propellers", "jets", "thrusters")
+#: The default range of a surface's driven incidence (YASim's +-20 degrees).
+INCIDENCE_RANGE = [-math.radians(20.0), math.radians(20.0)]
+ENGINE_TABLES = ("engine", "yasim_piston", "yasim_turbine", "yasim_electric")
 SCHEMA: dict[str, list[Field]] = {
     "": [
         F("aircraft", "table", REQUIRED, doc="General information."),
@@ -57,6 +97,12 @@ SCHEMA: dict[str, list[Field]] = {
         F("propeller", "tables", [], doc="Propellers, each with its engine."),
         F("control", "tables", [],
           doc="Control ties by surface name (alternative to ties inside a wing/surface)."),
+        F("jet", "tables", [], doc="Jets (YASim's ``<jet>``; docs/model.md, section 4.8)."),
+        F("thruster", "tables", [], doc="Plain thrusters (YASim's ``<thruster>``; 4.23)."),
+        F("control_map", "table", OMIT,
+          doc="How the controls move flaps, slats, spoilers, incidence and propulsion "
+              "through mappings and outputs (YASim's ``<control-input>``; docs/model.md, "
+              "section 3.9). Without it the controls act through the surfaces' ties."),
     ],
     "control": [
         F("surface", "str", REQUIRED,
@@ -78,6 +124,9 @@ SCHEMA: dict[str, list[Field]] = {
           "positive"),
         F("reference_chord", "float", None, "m",
           "Reference chord; default: area / span.", "positive"),
+        F("inertia_offset", "matrix3", OMIT, "kg m^2",
+          "Symmetric tensor added to the point masses' inertia about the CG (equation "
+          "2.2a): an inertia that point masses do not give (a YASim aircraft's)."),
     ],
     "mass": [
         F("name", "str", REQUIRED, doc="Unique name."),
@@ -147,9 +196,19 @@ SCHEMA: dict[str, list[Field]] = {
           "Stall angles in radians (instead of stall_alpha_deg; save_aircraft writes "
           "these, exactly).", "nonnegative"),
         F("stall_width", "floats4", OMIT, "rad", "Stall widths in radians.", "nonnegative"),
-        F("stall_peak", "floats2", [1.0, 1.0], "", "Stall peaks: forward, reverse.",
-          "positive"),
+        F("stall_peak", "floats2", [1.0, 1.0], "", "Stall peaks: forward, reverse (> 0 where "
+          "a stall angle of the direction is nonzero).", "nonnegative"),
         F("control", "tables", [], doc="Control ties of this surface."),
+        *[F(k, "float", OMIT, unit, doc + f" YASim's term; default {YASIM_TERMS[k]!r} "
+            "(neutral).", check) for k, (unit, doc, check) in _TERM_DOCS.items()],
+        F("extended", "bool", OMIT, "",
+          "Evaluate YASim's terms even where all are neutral (default: where any is not)."),
+        *[F(f"{part}_output", "route", OMIT, "",
+            f"[output, side] of [control_map] driving the {part} (side 0: the output's "
+            "left value, 1: its right); default [-1, 0]: not driven.")
+          for part in ("flap", "slat", "spoiler", "incidence")],
+        F("incidence_range", "floats2", OMIT, "rad",
+          "Limits of the driven incidence (with [control_map]); default +-20 deg."),
     ],
     "surface.control": [
         F("channel", "channel", REQUIRED, doc="elevator, aileron, rudder or flaps."),
@@ -161,13 +220,16 @@ SCHEMA: dict[str, list[Field]] = {
         F("name", "str", REQUIRED, doc="Unique name."),
         F("position", "vec3", REQUIRED, "m", "Hub position, body axes."),
         F("axis", "vec3", [1.0, 0.0, 0.0], "", "Thrust direction, body axes.", "unit"),
-        F("spin", "int", 1, "", "+1: turns right-handed about the axis, -1: opposite.",
+        F("spin", "int", 1, "", "+1: turns right-handed about the axis, -1: opposite, 0: a "
+          "contra-rotating pair (no engine reaction or rotor momentum on the airframe).",
           "spin"),
         F("radius", "float", REQUIRED, "m", "Characteristic radius (about 0.75 tip radius).",
           "positive"),
         F("inertia", "float", REQUIRED, "kg m^2", "Rotor moment of inertia.", "positive"),
-        F("exponent", "int", 8, "", "Efficiency exponent n (8: the note; 4: YASim), "
-          "2 to 32.", "exponent"),
+        F("law", "choice", "note", "", "The thrust law: note (equations 4.3-4.5) or yasim "
+          "(4.11-4.13).", choices=("note", "yasim")),
+        F("exponent", "int", None, "", "Efficiency exponent n, 2 to 32; default 8 (the "
+          "note's law) or 4 (YASim's).", "exponent"),
         F("eta_cruise", "float", 0.85, "", "Peak (cruise) efficiency.", "eta"),
         F("cruise_speed", "float", OMIT, "m/s", "Cruise true airspeed.", "positive"),
         F("cruise_rpm", "float", OMIT, "rpm", "Propeller speed at cruise.", "positive"),
@@ -184,7 +246,18 @@ SCHEMA: dict[str, list[Field]] = {
           "nonnegative"),
         F("omega_target", "float", OMIT, "rad/s", "Governor target (default cruise speed).",
           "nonnegative"),
-        F("engine", "table", REQUIRED, doc="The engine driving this propeller."),
+        F("C_max", "float", OMIT, "", "Take-off cap of YASim's thrust coefficient (law = "
+          "yasim; equation 4.11); default: no cap.", "positive"),
+        F("gear_ratio", "float", 1.0, "", "Propeller speed / engine speed (equation 4.14).",
+          "positive"),
+        F("manual_pitch", "float", 0.0, "", "1: a manual-pitch propeller (equation 4.15); 0: "
+          "not.", "binary"),
+        F("engine", "table", OMIT, doc="The engine driving this propeller (flightjax's "
+          "piston engine or electric motor). Every propeller has exactly one of [engine], "
+          "[yasim_piston], [yasim_turbine], [yasim_electric], all of one kind."),
+        F("yasim_piston", "table", OMIT, doc="YASim's piston engine (equations 4.16-4.17)."),
+        F("yasim_turbine", "table", OMIT, doc="YASim's turbine engine (equation 4.18)."),
+        F("yasim_electric", "table", OMIT, doc="YASim's electric engine (equation 4.19)."),
     ],
     "propeller.engine": [
         F("power_sl", "float", REQUIRED, "W", "Full-throttle power at sea level.", "positive"),
@@ -195,6 +268,101 @@ SCHEMA: dict[str, list[Field]] = {
         F("density_lapse", "float", 1.0, "",
           "1: piston engine (power lapses with density, Gagg-Ferrar); 0: electric motor.",
           "fraction"),
+    ],
+    "propeller.yasim_piston": [
+        F("power", "float", REQUIRED, "W", "Rated power (eng-power).", "positive"),
+        F("omega_rated", "float", REQUIRED, "rad/s", "Rated engine speed (eng-rpm).",
+          "positive"),
+        F("min_throttle", "float", 0.1, "", "Manifold-pressure fraction at closed throttle.",
+          "fraction"),
+        F("turbo_mul", "float", OMIT, "", "Boost pressure ratio at rated speed; default 1 "
+          "(none).", "positive"),
+        F("wastegate_mp", "float", OMIT, "Pa", "Wastegate manifold-pressure limit; default "
+          "none.", "positive"),
+        F("rho_rated", "float", OMIT, "kg/m^3", "Manifold density at rated power; default "
+          "from turbo_mul and wastegate_mp (equation 4.16).", "positive"),
+        F("supercharger", "bool", False, "", "The charge follows at once."),
+        F("turbo_lag", "float", 2.0, "s", "The charge's 90 % time.", "positive"),
+    ],
+    "propeller.yasim_turbine": [
+        F("power", "float", REQUIRED, "W", "Rated power (eng-power).", "positive"),
+        F("omega_rated", "float", REQUIRED, "rad/s", "Rated speed (eng-rpm).", "positive"),
+        F("flat_rating", "float", REQUIRED, "W", "Power limit (flat-rating).", "positive"),
+        F("altitude_rated", "float", OMIT, "m", "Rating altitude (YASim's alt; or "
+          "density_rated)."),
+        F("density_rated", "float", OMIT, "kg/m^3", "Density of the rating (or "
+          "altitude_rated).", "positive"),
+        F("n2_low_idle", "float", 50.0, "%", "N2 at low idle."),
+        F("n2_high_idle", "float", 70.0, "%", "N2 at high idle."),
+        F("n2_max", "float", 100.0, "%", "Maximum N2."),
+    ],
+    "propeller.yasim_electric": [
+        F("voltage", "float", REQUIRED, "V", "Supply voltage.", "positive"),
+        F("kv", "float", REQUIRED, "rad/s/V", "Speed constant.", "positive"),
+        F("resistance", "float", REQUIRED, "ohm", "Winding resistance (Rm).", "positive"),
+    ],
+    "jet": [
+        F("name", "str", REQUIRED, doc="Unique name."),
+        F("position", "vec3", REQUIRED, "m", "Where the force acts, body axes."),
+        F("axis", "vec3", [1.0, 0.0, 0.0], "", "Thrust direction, body axes (unit).",
+          "unit"),
+        F("thrust", "float", REQUIRED, "N", "Dry sea-level static thrust.", "positive"),
+        F("afterburner", "float", 0.0, "N", "Total thrust with full reheat (0: none).",
+          "nonnegative"),
+        F("rotate", "float", 0.0, "rad", "Maximum vectoring angle."),
+        F("reverse_eff", "float", 0.2, "", "Reverser effectiveness."),
+        F("exhaust_speed", "float", 800.0, "m/s", "Airspeed where the thrust is 0.",
+          "positive"),
+        F("n1_idle", "float", 55.0, "%", "N1 at idle."),
+        F("n1_max", "float", 102.0, "%", "N1 at full throttle."),
+        F("n2_idle", "float", 73.0, "%", "N2 at idle."),
+        F("n2_max", "float", 103.0, "%", "N2 at full throttle."),
+        F("epr", "float", 3.0, "", "Engine pressure ratio at full throttle (> 1)."),
+        F("spool_time", "float", 4.0, "s", "Spool-up time (YASim's time step only).",
+          "positive"),
+    ],
+    "thruster": [
+        F("name", "str", REQUIRED, doc="Unique name."),
+        F("position", "vec3", REQUIRED, "m", "Where the force acts, body axes."),
+        F("axis", "vec3", [1.0, 0.0, 0.0], "", "Direction at positive throttle (unit).",
+          "unit"),
+        F("thrust", "float", REQUIRED, "N", "Force at throttle 1.", "nonnegative"),
+    ],
+    "control_map": [
+        F("outputs", "int", REQUIRED, "", "Number of outputs the mappings feed.",
+          "nonnegative"),
+        F("mapping", "tables", [], doc="Mappings, each from one channel (or a held value) "
+          "to one output (equation 3.13), in order."),
+        F("propulsion", "tables", [],
+          doc="Outputs driving a propulsion control of each propeller, jet or thruster."),
+    ],
+    "control_map.mapping": [
+        F("channel", "choice", OMIT, "", "The control channel read; absent: a held value "
+          "(value).", choices=MAP_CHANNELS),
+        F("element", "int", -1, "", "The element of a per-engine channel (-1: one value "
+          "for all)."),
+        F("scale", "float", 1.0, "", "From the channel (pilot's signs, SI) to the value."),
+        F("value", "float", 0.0, "", "The held value (without channel)."),
+        F("active", "float", 1.0, "", "1: the value is set; 0: it contributes 0.",
+          "binary"),
+        F("src0", "float", 0.0, "", "Input range start."),
+        F("src1", "float", 1.0, "", "Input range end (differs from src0)."),
+        F("dst0", "float", 0.0, "", "Output at src0."),
+        F("dst1", "float", 1.0, "", "Output at src1."),
+        F("square", "bool", False, "", "Square the value (v |v|)."),
+        F("invert", "bool", False, "", "Negate the value."),
+        F("split", "bool", False, "", "The right side gets the negated value (ailerons)."),
+        F("output", "int", REQUIRED, "", "The output fed (0 .. outputs - 1).",
+          "nonnegative"),
+    ],
+    "control_map.propulsion": [
+        F("kind", "choice", REQUIRED, "", "The elements driven.", choices=PROPULSION_KINDS),
+        F("control", "choice", REQUIRED, "", "The control driven.",
+          choices=PROPULSION_CONTROLS),
+        F("outputs", "ints", REQUIRED, "", "The output driving each element of the kind "
+          "(-1: none: the control's default)."),
+        F("lo", "float", 0.0, "", "The value is clipped to [lo, hi]."),
+        F("hi", "float", 1.0, "", "Upper clip."),
     ],
 }
 
@@ -241,6 +409,20 @@ def _value(kind: str, x, path: str, problems: list[str]):
             return bad(f"a list of {n} numbers")
         out = [_value("float", v, f"{path}[{i}]", problems) for i, v in enumerate(x)]
         return None if any(v is None for v in out) else out
+    if kind == "route":
+        if (not isinstance(x, list) or len(x) != 2
+                or not all(isinstance(v, int) and not isinstance(v, bool) for v in x)):
+            return bad("[output, side]: two integers")
+        if x[0] < -1 or x[1] not in (0, 1):
+            problems.append(f"{path}: the output must be >= -1 (-1: not driven) and the side "
+                            f"0 or 1, got {x!r}")
+            return None
+        return list(x)
+    if kind == "ints":
+        if (not isinstance(x, list)
+                or not all(isinstance(v, int) and not isinstance(v, bool) for v in x)):
+            return bad("a list of integers")
+        return list(x)
     if kind == "matrix3":
         if not isinstance(x, list) or len(x) != 3:
             return bad("3 rows of 3 numbers")
@@ -261,7 +443,8 @@ def _check(check: str | None, x, path: str, problems: list[str]) -> None:
             "fraction": None if 0 <= v <= 1 else "must be in [0, 1]",
             "below1": None if 0 <= v < 1 else "must be in [0, 1)",
             "eta": None if 0 < v <= 1 else "must be in (0, 1]",
-            "spin": None if v in (1, -1) else "must be +1 or -1",
+            "spin": None if v in (1, 0, -1) else "must be +1, -1 or 0",
+            "binary": None if v in (0, 1) else "must be 0 or 1",
             "int>=1": None if v >= 1 else "must be >= 1",
             "int>=2": None if v >= 2 else "must be >= 2",
             "segments": None if 1 <= v <= MAX_SEGMENTS else f"must be in 1 .. {MAX_SEGMENTS}",
@@ -299,7 +482,12 @@ def _section(schema_key: str, table, path: str, problems: list[str]) -> dict | N
             continue
         x = table[f.name]
         sub = f"{schema_key}.{f.name}" if schema_key else f.name
-        if f.kind == "table":
+        if f.kind == "choice":
+            if x in f.choices:
+                out[f.name] = x
+            else:
+                problems.append(f"{p}: expected one of {', '.join(f.choices)}, got {_fmt(x)}")
+        elif f.kind == "table":
             out[f.name] = _section(sub, x, p, problems)
         elif f.kind == "tables":
             if not isinstance(x, list) or not all(isinstance(t, dict) for t in x):
@@ -322,10 +510,18 @@ def validate_document(doc: dict, problems: list[str]) -> dict:
 def reference_markdown() -> str:
     """The config reference (every section and key) as markdown."""
     lines = ["# Config file reference", "",
-             "Generated from `flightjax/config_schema.py` (the loader's schema) by",
-             "`python -m flightjax.config_schema > docs/config-reference.md`; a test keeps the",
+             "Generated from `flightjax/_io/config_schema.py` (the loader's schema) by",
+             "`flightjax config-reference > docs/config-reference.md`; a test keeps the",
              "two in step. Files are TOML; units are SI except where a key ends in `_deg`",
-             "(degrees) or `_rpm`. Unknown keys are errors.", ""]
+             "(degrees) or `_rpm`. Unknown keys are errors.", "",
+             "A hand-written config uses the `[[wing]]` shorthand and `[propeller.engine]`.",
+             "`flightjax.save_aircraft` writes any aircraft as raw `[[surface]]`s with exact",
+             "axes and coefficients; for an aircraft imported from YASim",
+             "(`flightjax.yasim.load`) that includes YASim's surface terms (`cx` ..",
+             "`mcrit`, docs/model.md 3.8), its propeller law and engines",
+             "(`[propeller.yasim_piston]`, `..._turbine`, `..._electric`), `[[jet]]`s,",
+             "`[[thruster]]`s, the inertia offset and the `[control_map]` (docs/model.md",
+             "3.9), so that the file loads back to the same aircraft, leaf for leaf.", ""]
     for section, fields in SCHEMA.items():
         title = "top level" if not section else (
             f"[[{section}]]" if SECTION_KINDS.get(section) == "tables" else f"[{section}]")
@@ -334,7 +530,8 @@ def reference_markdown() -> str:
         for f in fields:
             default = ("required" if f.default is REQUIRED else "optional"
                        if f.default is OMIT or f.default is None else f"`{f.default!r}`")
-            lines.append(f"| `{f.name}` | {f.kind} | {f.unit} | {default} | {f.doc} |")
+            doc = f.doc + (f" One of: {', '.join(f.choices)}." if f.choices else "")
+            lines.append(f"| `{f.name}` | {f.kind} | {f.unit} | {default} | {doc} |")
         lines.append("")
     return "\n".join(lines)
 

@@ -118,7 +118,8 @@ class Surface(eqx.Module):
       `flap_drag`: () [1] flap drag factor; `flap_effectiveness`: () [1].
     - `slat_alpha`: () rad [0] stall-angle shift of a full slat; `slat_drag`: () [1];
       `slat_always`: () [0] 1: the full shift whatever the slat (YASim's ORIGINAL).
-    - `spoiler_lift`: () [1] stall-factor scale of a full spoiler (any sign); `spoiler_drag`: () [1].
+    - `spoiler_lift`: () [1] stall-factor scale of a full spoiler (any sign);
+      `spoiler_drag`: () [1].
     - `moment_arm`: () m [0] lever of YASim's surface pitching moment (0.1667 chord).
     - `transonic`: () [0] 1: Prandtl-Glauert lift factor and wave drag; `mcrit`: () [0.6]
       critical Mach number.

@@ -38,8 +38,7 @@ from jax.sharding import PartitionSpec as P
 
 from .._physics import derivative as dk
 from .._physics.aircraft import Aircraft
-from .._physics.controls import Controls
-from .._physics.controls import ENGINE_DEFAULTS
+from .._physics.controls import ENGINE_DEFAULTS, Controls
 from .._physics.state import State
 from .._validation import InputError, as_array, is_concrete, require_unit_quaternion
 from .devices import MIN_AIRCRAFT_PER_DEVICE, batch_mesh

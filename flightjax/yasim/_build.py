@@ -355,6 +355,19 @@ class YasimAircraft:
     configuration: str
     solve_result: Any = None
 
+    def as_config(self, name: str = "yasim-aircraft"):
+        """The aircraft as a :class:`flightjax.AircraftConfig` whose design cruise point is
+        the file's cruise configuration (speed, altitude): what the CLI flies and
+        :func:`flightjax.save_aircraft` writes (the TOML form of every YASim term;
+        docs/config-reference.md)."""
+        from .._io.config import AircraftConfig
+
+        cruise = self.model.numbers.cruise
+        return AircraftConfig(aircraft=self.aircraft, name=name,
+                              cruise_speed=float(np.asarray(cruise["speed"])),
+                              cruise_altitude=float(np.asarray(cruise["alt"])),
+                              stall_alpha=None, description={})
+
 
 class SolveError(InputError):
     """YASim's solver finds no acceptable solution for a file (the message names YASim's
