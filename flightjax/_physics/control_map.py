@@ -126,28 +126,63 @@ def channel_values(channels: dict, cm: ControlMap, lanes: tuple = ()):
     return out
 
 
+def _per_mapping(a, lanes: tuple):
+    """A mapping coefficient ``(M,)`` (shared) or ``(M, *L)`` (per aircraft) as
+    ``(M, *L)``-broadcastable."""
+    return a.reshape(a.shape + (1,) * len(lanes)) if a.ndim == 1 else a
+
+
+def _output_slots(cm: ControlMap, split: bool):
+    """Static gather indices of each output's mappings, in mapping order: ``(n_outputs,
+    k)`` rows into the mappings' values with a zero row appended (index ``M``: no more
+    mappings), and their signs (-1 on the right side of a split mapping)."""
+    m_count = len(cm.output)
+    feeds = [[m for m in range(m_count) if cm.output[m] == o] for o in range(cm.n_outputs)]
+    k = max([len(f) for f in feeds] + [0])
+    idx = np.full((cm.n_outputs, k), m_count, dtype=np.int32)
+    sign = np.ones((cm.n_outputs, k))
+    for o, f in enumerate(feeds):
+        idx[o, :len(f)] = f
+        if split:
+            sign[o, :len(f)] = [-1.0 if cm.split[m] else 1.0 for m in f]
+    return idx, sign
+
+
 def outputs(cm: ControlMap, channels: dict, lanes: tuple = ()):
-    """``(left, right)``: ``n_outputs`` lists of lane-shaped arrays (docs/model.md,
-    equation 3.13)."""
-    x = channel_values(channels, cm, lanes)
-    zero = jnp.zeros(lanes, cm.src0.dtype)
-    left, right = [zero] * cm.n_outputs, [zero] * cm.n_outputs
-    for m, xm in enumerate(x):
-        lo, hi = cm.src0[m], cm.src1[m]
-        # YASim's clamp: below src0 -> src0, else above src1 -> src1 (a reversed range,
-        # src0 > src1, so gives only dst0 or dst1)
-        xc = jnp.where(xm < lo, lo, jnp.where(xm > hi, hi, xm))
-        frac = (xc - lo) / (hi - lo)
-        v = cm.dst0[m] + frac * (cm.dst1[m] - cm.dst0[m])
-        if cm.square[m]:
-            v = v * jnp.abs(v)
-        if cm.invert[m]:
-            v = -v
-        v = cm.active[m] * v
-        o = cm.output[m]
-        left[o] = left[o] + v
-        right[o] = right[o] + (-v if cm.split[m] else v)
-    return left, right
+    """``(left, right)``: each ``(n_outputs, *L)``, the outputs' values (docs/model.md,
+    equation 3.13).
+
+    Evaluated for all mappings at once (a handful of array operations, whatever their
+    number); each output sums its mappings in mapping order, as YASim does."""
+    dtype = cm.src0.dtype
+    x = jnp.stack([jnp.asarray(c, dtype) for c in channel_values(channels, cm, lanes)]) \
+        if cm.channel else jnp.zeros((0,) + lanes, dtype)                      # (M, *L)
+    lo, hi = _per_mapping(cm.src0, lanes), _per_mapping(cm.src1, lanes)
+    # YASim's clamp: below src0 -> src0, else above src1 -> src1 (a reversed range,
+    # src0 > src1, so gives only dst0 or dst1)
+    xc = jnp.where(x < lo, lo, jnp.where(x > hi, hi, x))
+    frac = (xc - lo) / (hi - lo)
+    dst0, dst1 = _per_mapping(cm.dst0, lanes), _per_mapping(cm.dst1, lanes)
+    v = dst0 + frac * (dst1 - dst0)
+    if any(cm.square):
+        square = _per_mapping(np.asarray(cm.square), lanes)
+        v = jnp.where(square, v * jnp.abs(v), v)
+    if any(cm.invert):
+        v = v * _per_mapping(np.where(cm.invert, -1.0, 1.0).astype(dtype), lanes)
+    v = _per_mapping(cm.active, lanes) * v
+    v = jnp.concatenate([v, jnp.zeros((1,) + v.shape[1:], v.dtype)])  # row M: nothing
+    sides = []
+    for split in (False, True):
+        idx, sign = _output_slots(cm, split)
+        out = jnp.zeros((cm.n_outputs,) + v.shape[1:], v.dtype)
+        for j in range(idx.shape[1]):  # k: the most mappings feeding one output (1-3)
+            term = v[idx[:, j]]
+            if (sign[:, j] < 0).any():
+                term = term * _per_mapping(sign[:, j].astype(dtype), lanes)
+            out = out + term
+        sides.append(jnp.broadcast_to(out, (cm.n_outputs,) + jnp.broadcast_shapes(
+            v.shape[1:], lanes)))
+    return sides[0], sides[1]
 
 
 _PART_RANGE = {"flap": (-1.0, 1.0), "slat": (0.0, 1.0), "spoiler": (0.0, 1.0)}
@@ -163,13 +198,23 @@ class _Parts(NamedTuple):
 def surface_actuators(cm: ControlMap, left, right, n_surfaces: int, lanes: tuple = ()):
     """The flap, slat, spoiler and incidence of every surface, each ``(n, *L)``, from the
     outputs (:func:`outputs`), clipped to each part's range (flaps [-1, 1], slats and
-    spoilers [0, 1], incidence to `incidence_range`; docs/model.md, equation 3.13)."""
-    zero = jnp.zeros(lanes, cm.src0.dtype)
+    spoilers [0, 1], incidence to `incidence_range`; docs/model.md, equation 3.13).
+
+    One gather per part (the routes are static indices), whatever the number of
+    surfaces."""
+    left, right = jnp.asarray(left), jnp.asarray(right)
+    n_out = left.shape[0]
+    zero = jnp.zeros((1,) + left.shape[1:], left.dtype)
+    both = jnp.stack([jnp.concatenate([left, zero]), jnp.concatenate([right, zero])])
     parts = {}
     for part in ("flap", "slat", "spoiler", "incidence"):
         routes = cm.surface_parts.get(part, ((-1, 0),) * n_surfaces)
-        rows = [zero if o < 0 else (right[o] if side else left[o]) for o, side in routes]
-        value = jnp.stack(rows) if rows else jnp.zeros((0,) + lanes, cm.src0.dtype)
+        if not routes:
+            value = jnp.zeros((0,) + lanes, cm.src0.dtype)
+        else:
+            out = np.array([o if o >= 0 else n_out for o, _ in routes], dtype=np.int32)
+            side = np.array([side for _, side in routes], dtype=np.int32)
+            value = jnp.broadcast_to(both[side, out], (len(routes),) + lanes)  # (n, *L)
         if part == "incidence":
             r = cm.incidence_range  # (n, 2), or (n, 2, *L) for a batch of aircraft
             if r.ndim == 2:

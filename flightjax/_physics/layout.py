@@ -74,10 +74,13 @@ def keep(x, one):
 def total(x):
     """Sum over the leading (element) axis as a chain of adds: it fuses into one
     vectorised elementwise loop over the lanes (an XLA:CPU ``reduce`` over the major axis
-    runs several times slower). ``(n, ...) -> (...)``; 0 for ``n = 0``.
+    runs several times slower). ``(n, ...) -> (...)``; 0 for ``n = 0``. Without lanes
+    (``(n,) -> ()``, one aircraft) it is one reduce.
     (docs/model.md, section 9)"""
     if x.shape[0] == 0:
         return jnp.zeros(x.shape[1:], x.dtype)
+    if x.ndim == 1:  # one aircraft: no lanes to vectorise over; one reduce, not n - 1 ops
+        return jnp.sum(x)
     out = x[0]
     for k in range(1, x.shape[0]):
         out = out + x[k]
