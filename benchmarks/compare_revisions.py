@@ -11,8 +11,9 @@ It prints, per measurement, the best time of each revision and their ratio (new 
   per second), the C172-like config trimmed at 55 m/s, 1000 m, float32, dt = 1/120 s;
 - one aircraft with ``jax.jit(flightjax.simulate)`` (steps per second);
 - the gradient of a 1024-step loss (final altitude of 64 aircraft, with respect to every
-  surface's ``c0``, through ``jax.vmap(flightjax.simulate)``): its time and its ratio to
-  the forward pass;
+  surface's ``c0``, through ``jax.vmap(flightjax.simulate)``, in the script's own
+  ``jax.jit`` with ``flightjax.COMPILER_OPTIONS`` where the revision has them): its time
+  and its ratio to the forward pass;
 - a trim (after compiling) and a first and second output-error fit of a 4 s flight.
 
 Only the public API is used, so older revisions run unchanged; both are given one CPU
@@ -79,8 +80,10 @@ elif what == "gradient":
         tr = jax.vmap(lambda s: fj.simulate(a, s, DT, n, controls=r.controls))(states)
         return jnp.sum(tr.p_w[:, -1, 2])
 
-    f = jax.jit(loss)
-    g = jax.jit(jax.grad(loss))
+    # a user's own jit, with the compiler options flightjax documents (none before them)
+    opts = dict(getattr(fj, "COMPILER_OPTIONS", {}))
+    f = jax.jit(loss, compiler_options=opts)
+    g = jax.jit(jax.grad(loss), compiler_options=opts)
     tf = best(lambda: f(ac.surfaces.c0), 3)
     tg = best(lambda: g(ac.surfaces.c0), 3)
     out["value"] = tg

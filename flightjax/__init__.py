@@ -40,6 +40,7 @@ from ._analysis.trim import TrimError as TrimError
 from ._analysis.trim import TrimResult as TrimResult
 from ._analysis.trim import trim as trim
 from ._analysis.trim import trim_solve as trim_solve
+from ._compile import COMPILER_OPTIONS as COMPILER_OPTIONS
 from ._identification.fit import FitResult as FitResult
 from ._identification.fit import IdentifiabilityWarning as IdentifiabilityWarning
 from ._identification.fit import fit as fit

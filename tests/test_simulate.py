@@ -74,7 +74,7 @@ def test_vmap_over_states_and_aircraft_matches_loop():
         np.testing.assert_allclose(out.omega_b[i], one.omega_b, rtol=1e-12, atol=1e-14)
 
 
-def test_check_grads_one_step():
+def _one_step_of_a_rigid_body():
     ac = principal_body()
     s0 = fj.State.create(p_w=[0, 0, -100.0], v_w=[10.0, 1.0, -2.0], omega_b=[0.3, 1.0, -0.2])
 
@@ -84,8 +84,22 @@ def test_check_grads_one_step():
         out = fj.simulate_step(a, s, 0.05)
         return out.q_wb, out.omega_b, out.p_w
 
-    check_grads(jax.jit(f), (ac.masses, ac.mass_positions_b, s0.omega_b, s0.v_w), order=2,
-                modes=("fwd", "rev"))
+    return jax.jit(f), (ac.masses, ac.mass_positions_b, s0.omega_b, s0.v_w)
+
+
+def test_check_grads_one_step():
+    """First derivatives in both modes against finite differences (masses, positions,
+    rates, velocity: through the inertia tensor and its inverse)."""
+    f, args = _one_step_of_a_rigid_body()
+    check_grads(f, args, order=1, modes=("fwd", "rev"))
+
+
+@pytest.mark.slow
+def test_check_grads_one_step_second_order():
+    """Second derivatives (forward over forward, reverse over reverse): the first-order
+    check above is in the default run; the second order compiles six more programs."""
+    f, args = _one_step_of_a_rigid_body()
+    check_grads(f, args, order=2, modes=("fwd", "rev"))
 
 
 def test_gradient_through_1000_steps_matches_central_difference():
