@@ -1,14 +1,17 @@
-"""flightjax's compiler options against a strict IEEE compile, side by side in one run.
+"""fj.COMPILER_OPTIONS against a strict IEEE compile, side by side in one run.
 
     python benchmarks/compiler_options.py [--repeats 5]
 
 The same programs compiled twice, with ``flightjax.COMPILER_OPTIONS`` (XLA:CPU fast math
 with NaNs, infinities, division and functions honoured; flightjax/_compile.py) and with
-none, on the bundled C172-like config trimmed at 55 m/s and 1000 m, float32, dt = 1/120 s:
-one aircraft's rollout (``fj.simulate``), a batch of 4096 (``fj.simulate_batch``), a trim,
-and the gradient of a 64-aircraft 1000-step loss. Prints each one's best run time, its
-compile time, the ratio, and the largest difference of the results (rounding). Run times
-alternate between the two compiles so that the machine's drift hits both alike.
+none, on the bundled C172-like config trimmed at 55 m/s and 1000 m, float32, dt = 1/120 s,
+each a ``jax.jit`` that closes over the aircraft (the use the options are for): one
+aircraft's rollout (``fj.simulate``), a batch of 4096 (``fj.simulate_batch``), a trim,
+the gradient of a 64-aircraft 1000-step loss; and one aircraft's rollout with the
+aircraft as an argument of the program (as flightjax's own entry points take it).
+Prints each one's best run time, its compile time, the ratio, and the largest difference
+of the results (rounding). Run times alternate between the two compiles so that the
+machine's drift hits both alike.
 """
 
 from __future__ import annotations
@@ -50,7 +53,12 @@ def _cases(ac, r):
             return jnp.sum(jax.vmap(final)(scale))
         return jax.grad(loss)(scale)
 
+    def one_arg(a, s):
+        return fj.simulate(a, s, DT, 2000, controls=r.controls).p_w
+
     return [("one aircraft, 2000 steps", one, (r.state,), 2000, "steps/s"),
+            ("one aircraft, aircraft as an argument", one_arg, (ac, r.state), 2000,
+             "steps/s"),
             ("batch 4096, 240 steps", batch, (states,), B * 240, "aircraft-steps/s"),
             ("trim", trim, (ac,), None, "ms"),
             ("gradient, 64 x 1000 steps", grad, (jnp.ones(64),), None, "ms")]

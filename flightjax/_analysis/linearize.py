@@ -18,7 +18,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._compile import jit
 from .._physics.aircraft import Aircraft
 from .._physics.controls import Controls
 from .._physics.derivative import state_derivative
@@ -187,7 +186,7 @@ def linearize(aircraft: Aircraft, state: State, controls: Controls,
 
     x0 = pack(base)
     u0 = jnp.stack([jnp.asarray(getattr(controls, name), x0.dtype) for name in inputs])
-    A, B = jit(jax.jacfwd(f, argnums=(0, 1)))(x0, u0)
+    A, B = jax.jit(jax.jacfwd(f, argnums=(0, 1)))(x0, u0)
     names = states + tuple(f"prop_omega[{i}]" for i in range(n_p))
     return Linearization(np.asarray(A), np.asarray(B), names, inputs)
 

@@ -27,7 +27,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import _validation as val
-from .._compile import jit
 from .._physics.surface import Surface, surface_loads
 
 __all__ = ["Polar", "PolarSummary", "polar", "polar_summary", "polar_table"]
@@ -121,7 +120,7 @@ def _polar_traced(surfaces, alpha, beta, cg_b, control_inputs, refs, *, batch_nd
     return fn(surfaces, cg_b, control_inputs)
 
 
-_polar_jit = jit(_polar_traced, static_argnames=("batch_ndim",))
+_polar_jit = jax.jit(_polar_traced, static_argnames=("batch_ndim",))
 
 
 def polar(

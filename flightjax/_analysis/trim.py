@@ -29,7 +29,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._compile import jit
 from .._physics.aircraft import Aircraft
 from .._physics.atmosphere import isa
 from .._physics.controls import Controls
@@ -201,7 +200,7 @@ def trim_solve(aircraft: Aircraft, airspeed, altitude, climb_angle=0.0, heading=
                       residuals=residuals, converged=converged, iterations=iters)
 
 
-_trim_jit = jit(trim_solve, static_argnames=("tol", "max_iter", "glide"))
+_trim_jit = jax.jit(trim_solve, static_argnames=("tol", "max_iter", "glide"))
 
 
 def _diagnose(aircraft: Aircraft, result: TrimResult, stall_alpha: float | None,

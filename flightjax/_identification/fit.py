@@ -21,7 +21,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._compile import jit
 from .._physics.aircraft import Aircraft
 from .._solvers import levenberg_marquardt as _lm
 from .._validation import InputError
@@ -228,12 +227,12 @@ def _restored(resume: dict, **templates) -> dict:
 
 @functools.lru_cache(maxsize=_MAX_CACHED_MODELS)
 def _lm_program(model: Problem, n_iter: int, tol: float | None = None):
-    return jit(lambda th, loc, lam, arr: lm_solve(model, th, loc, arr, n_iter, lam, tol))
+    return jax.jit(lambda th, loc, lam, arr: lm_solve(model, th, loc, arr, n_iter, lam, tol))
 
 
 @functools.lru_cache(maxsize=_MAX_CACHED_MODELS)
 def _loss_program(model: Problem):
-    return jit(lambda th, loc, arr: 0.5 * jnp.sum(model.residuals(th, loc, arr) ** 2)
+    return jax.jit(lambda th, loc, arr: 0.5 * jnp.sum(model.residuals(th, loc, arr) ** 2)
                    / model.n_residuals)
 
 
@@ -253,7 +252,7 @@ def _adam_program(model: Problem, opt, chunk: int, tol: float | None = None):
 
     loss = _loss_program(model)
 
-    @jit
+    @jax.jit
     def run(params, st, prev, g0, best, arr):
         rtol = _lm.default_tolerance(params[0].dtype) if tol is None else tol
 

@@ -36,7 +36,6 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
-from .._compile import jit
 from .._physics import derivative as dk
 from .._physics.aircraft import Aircraft
 from .._physics.controls import ENGINE_DEFAULTS, Controls
@@ -167,7 +166,7 @@ def _compiled(mesh_devices, n_lanes, n_chunks, chunk, batched_ac, ctrl_batched, 
     specs = (b if batched_ac else P(), b, P(),
              tuple(b if cb else P() for cb in ctrl_batched), b if wind_batched else P(), P())
     fn = jax.shard_map(per_device, mesh=mesh, in_specs=specs, out_specs=b, check_vma=False)
-    return jit(fn), mesh, specs
+    return jax.jit(fn), mesh, specs
 
 
 def _layout(B: int, n_dev: int, chunk: int):
@@ -367,4 +366,4 @@ def _compiled_polar(mesh_devices, batch_ndim, cg_batched, ctl_batched):
     f = jax.shard_map(local, mesh=mesh, out_specs=batch,
                       in_specs=(batch, P(), P(), batch if cg_batched else P(),
                                 batch if ctl_batched else P(), P()))
-    return jit(f)
+    return jax.jit(f)

@@ -8,7 +8,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._compile import jit
 from .._physics import derivative as dk
 from .._physics.aircraft import Aircraft
 from .._physics.controls import Controls
@@ -59,7 +58,7 @@ def _simulate_impl(aircraft, state0, dt, ctrl, wind, n_steps, envelope, unroll_s
                    envelope=envelope, unroll_stages=unroll_stages)
 
 
-_simulate = jit(_simulate_impl, static_argnames=("n_steps", "unroll_stages"))
+_simulate = jax.jit(_simulate_impl, static_argnames=("n_steps", "unroll_stages"))
 
 
 def simulate(aircraft: Aircraft, state0: State, dt, n_steps: int,

@@ -36,7 +36,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._compile import jit
 from .._physics.aircraft import Aircraft
 from .._physics.atmosphere import Air, yasim_atmosphere
 from .._physics.control_map import outputs
@@ -477,7 +476,7 @@ def _static(model) -> _Static:
     return cached
 
 
-@functools.partial(jit, static_argnames=("static", "rpm_reading", "tol", "max_iter"))
+@functools.partial(jax.jit, static_argnames=("static", "rpm_reading", "tol", "max_iter"))
 def _solve_jit(static, numbers, rpm_reading, tol, max_iter):
     return solve_numbers(static.model, numbers, rpm_reading=rpm_reading, tol=tol,
                          max_iter=max_iter)
@@ -664,7 +663,7 @@ class PathResult(NamedTuple):
     lift_factor: float
 
 
-_runs_jit = jit(lambda static, numbers, x, reading: _runs(static.model, numbers, x,
+_runs_jit = jax.jit(lambda static, numbers, x, reading: _runs(static.model, numbers, x,
                                                                 reading),
                     static_argnames=("static", "reading"))
 

@@ -23,7 +23,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._compile import jit
 from .._physics.aircraft import Aircraft
 from .._physics.atmosphere import Air, yasim_atmosphere
 from .._physics.control_map import outputs
@@ -56,8 +55,8 @@ G_YASIM = 9.8
 _DT = 1.0 / 30.0
 
 # the tool's procedures, compiled (each is called once per element and table row)
-_integrate = jit(integrate)
-_jet_step = jit(jet_step)
+_integrate = jax.jit(integrate)
+_jet_step = jax.jit(jet_step)
 
 
 def _angle(deg: float) -> float:
@@ -77,7 +76,7 @@ def _airframe(ac: Aircraft) -> Aircraft:
                                propeller_names=(), jet_names=(), thruster_names=())
 
 
-@jit
+@jax.jit
 def _aero_rows(ac: Aircraft, aoa, speed, altitude):
     """FRD body force (N) of the airframe at each row's angle of attack and speed, no
     rotation, YASim's atmosphere: ``(n, 3)``."""
@@ -132,7 +131,7 @@ def trim_propeller(p, e, c: dict, v_axial, air: Air, setting, *, method: str = "
     return st, r
 
 
-_trim_propeller = jit(trim_propeller, static_argnames=("method", "reading"))
+_trim_propeller = jax.jit(trim_propeller, static_argnames=("method", "reading"))
 
 
 class _Thrusters:
