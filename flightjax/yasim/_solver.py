@@ -38,7 +38,6 @@ import numpy as np
 
 from .._physics.aircraft import Aircraft
 from .._physics.atmosphere import Air, yasim_atmosphere
-from .._physics.control_map import outputs
 from .._physics.controls import Controls
 from .._physics.derivative import aircraft_loads
 from .._physics.jet import JetState, jet_direction, jet_step
@@ -51,7 +50,13 @@ from .._validation import InputError
 from ._build import Solution, assemble, parts
 from ._model import Numbers, YasimModel
 from ._summary import summary
-from ._tables import THRUSTER_DEFAULTS, _airframe, engine_controls, jet_controls, trim_propeller
+from ._tables import (
+    _airframe,
+    engine_controls,
+    held_thruster_controls,
+    jet_controls,
+    trim_propeller,
+)
 
 __all__ = ["SolveResult", "RunLoads", "solve", "solve_numbers", "residuals", "failure",
            "diagnose", "yasim_path", "RPM_READINGS", "CONDITIONS"]
@@ -139,15 +144,8 @@ def _element(tree, i):
 def thruster_controls(ac: Aircraft) -> dict:
     """Each thruster's controls under the aircraft's held control map (YASim's default
     where no output drives one): ``{"propellers"|"jets"|"thrusters": [dict, ...]}``."""
-    cm = ac.control_map
-    left, _ = outputs(cm, Controls().channels(), ())
-    counts = {"propellers": ac.n_propellers, "jets": ac.n_jets, "thrusters": ac.n_thrusters}
-    out = {kind: [dict(THRUSTER_DEFAULTS) for _ in range(n)] for kind, n in counts.items()}
-    for (kind, field), (routed, lo, hi) in cm.thruster_parts.items():
-        for i, o in enumerate(routed):
-            if o >= 0:
-                out[kind][i][field] = jnp.clip(left[o], lo, hi)
-    return out
+    return held_thruster_controls(ac.control_map, {
+        "propellers": ac.n_propellers, "jets": ac.n_jets, "thrusters": ac.n_thrusters})
 
 
 def speed_settings(model: YasimModel, numbers: Numbers, controls: dict) -> list:

@@ -104,6 +104,20 @@ THRUSTER_DEFAULTS = {"throttle": 0.0, "mixture": 0.0, "condition": 1.0, "boost":
                      "thrust_vector": 0.0, "reverse_thrust": 0.0, "advance": 0.0}
 
 
+def held_thruster_controls(cm, counts: dict) -> dict:
+    """Each thruster's controls under a control map whose properties are all held (a
+    configuration's settings): the routed output clipped to its range, YASim's default
+    (:data:`THRUSTER_DEFAULTS`) where no output drives one. `counts`: ``{"propellers"|
+    "jets"|"thrusters": n}``; returns ``{kind: [dict, ...]}`` (docs/model.md, 3.13)."""
+    left, _ = outputs(cm, Controls().channels(), ())
+    out = {kind: [dict(THRUSTER_DEFAULTS) for _ in range(n)] for kind, n in counts.items()}
+    for (kind, field), (routed, lo, hi) in cm.thruster_parts.items():
+        for i, o in enumerate(routed):
+            if o >= 0:
+                out[kind][i][field] = jnp.clip(left[o], lo, hi)
+    return out
+
+
 def engine_controls(c: dict, magnetos=None) -> EngineControls:
     """:class:`EngineControls` from a thruster's control dict (`magnetos` overrides)."""
     return EngineControls(c["throttle"], c["mixture"], c["condition"], c["boost"],
@@ -165,14 +179,10 @@ class _Thrusters:
         sol = eqx.tree_at(lambda s: s.elevator, sol, sol.elevator + elevator_offset)
         cm = build(self.ya.model, sol, "approach", held=configuration,
                    channels=False).control_map
-        left, _ = outputs(cm, Controls().channels(), ())
         counts = {"propellers": self.ac.n_propellers, "jets": self.ac.n_jets,
                   "thrusters": self.ac.n_thrusters}
-        out = {kind: [dict(THRUSTER_DEFAULTS) for _ in range(n)] for kind, n in counts.items()}
-        for (kind, field), (routed, lo, hi) in cm.thruster_parts.items():
-            for i, o in enumerate(routed):
-                if o >= 0:
-                    out[kind][i][field] = float(np.clip(np.asarray(left[o]), lo, hi))
+        out = {kind: [{f: float(v) for f, v in c.items()} for c in held]
+               for kind, held in held_thruster_controls(cm, counts).items()}
         if self.controls is None:
             self.controls = out
         else:  # YASim applies the settings' outputs only; the rest keep their values
