@@ -36,6 +36,7 @@ from .._physics.engine import (
     YasimElectricEngine,
     YasimPistonEngine,
     YasimTurbineEngine,
+    stack_engines,
 )
 from .._physics.jet import Jet
 from .._physics.propeller import Propeller
@@ -396,10 +397,6 @@ def _engine(i: int, p: dict):
     return YasimElectricEngine(name=name, **p["yasim_electric"])
 
 
-def _stack_engines(engines: list):
-    return type(engines[0]).stack(engines) if engines else None
-
-
 def _jet(i: int, j: dict) -> Jet:
     kw = {k: v for k, v in j.items() if k not in ("name", "position", "axis")}
     return Jet(position_b=j["position"], axis_b=j["axis"], name=f"jet[{i}] ({j['name']})",
@@ -480,7 +477,7 @@ def _build_aircraft(desc: dict, source: str) -> AircraftConfig:
             masses, positions, names=[m["name"] for m in desc["mass"]],
             surfaces=Surface.stack(surfaces) if surfaces else None,
             propellers=Propeller.stack(props) if props else None,
-            engines=_stack_engines(engines),
+            engines=stack_engines(engines) if engines else None,
             jets=Jet.stack(jets) if jets else None,
             thrusters=Thruster.stack(thrusters) if thrusters else None,
             jet_names=tuple(j["name"] for j in desc.get("jet", [])),
@@ -591,8 +588,8 @@ def format_aircraft(aircraft, name: str = "aircraft", cruise_speed: float | None
         lines.append(f"cruise_altitude = {_toml_value(float(cruise_altitude))}")
     if aircraft.inertia_offset_b is not None:
         lines.append(f"inertia_offset = {_toml_value(_leaf(aircraft.inertia_offset_b))}")
-    cm = aircraft.control_map
     host = jax.tree.map(np.asarray, aircraft)  # index numpy arrays, not device arrays
+    cm = host.control_map
     for k in range(aircraft.n_masses):
         lines += ["", "[[mass]]", f"name = {_toml_value(aircraft.mass_names[k])}",
                   f"mass = {_toml_value(_leaf(aircraft.masses[k]))}",

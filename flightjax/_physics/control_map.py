@@ -132,10 +132,10 @@ def _per_mapping(a, lanes: tuple):
     return a.reshape(a.shape + (1,) * len(lanes)) if a.ndim == 1 else a
 
 
-def _output_slots(cm: ControlMap, split: bool):
+def _output_slots(cm: ControlMap):
     """Static gather indices of each output's mappings, in mapping order: ``(n_outputs,
     k)`` rows into the mappings' values with a zero row appended (index ``M``: no more
-    mappings), and their signs (-1 on the right side of a split mapping)."""
+    mappings), and the right side's signs (-1 for a split mapping)."""
     m_count = len(cm.output)
     feeds = [[m for m in range(m_count) if cm.output[m] == o] for o in range(cm.n_outputs)]
     k = max([len(f) for f in feeds] + [0])
@@ -143,8 +143,7 @@ def _output_slots(cm: ControlMap, split: bool):
     sign = np.ones((cm.n_outputs, k))
     for o, f in enumerate(feeds):
         idx[o, :len(f)] = f
-        if split:
-            sign[o, :len(f)] = [-1.0 if cm.split[m] else 1.0 for m in f]
+        sign[o, :len(f)] = [-1.0 if cm.split[m] else 1.0 for m in f]
     return idx, sign
 
 
@@ -171,18 +170,16 @@ def outputs(cm: ControlMap, channels: dict, lanes: tuple = ()):
         v = v * _per_mapping(np.where(cm.invert, -1.0, 1.0).astype(dtype), lanes)
     v = _per_mapping(cm.active, lanes) * v
     v = jnp.concatenate([v, jnp.zeros((1,) + v.shape[1:], v.dtype)])  # row M: nothing
-    sides = []
-    for split in (False, True):
-        idx, sign = _output_slots(cm, split)
-        out = jnp.zeros((cm.n_outputs,) + v.shape[1:], v.dtype)
-        for j in range(idx.shape[1]):  # k: the most mappings feeding one output (1-3)
-            term = v[idx[:, j]]
-            if (sign[:, j] < 0).any():
-                term = term * _per_mapping(sign[:, j].astype(dtype), lanes)
-            out = out + term
-        sides.append(jnp.broadcast_to(out, (cm.n_outputs,) + jnp.broadcast_shapes(
-            v.shape[1:], lanes)))
-    return sides[0], sides[1]
+    idx, sign = _output_slots(cm)
+    left = right = jnp.zeros((cm.n_outputs,) + v.shape[1:], v.dtype)
+    for j in range(idx.shape[1]):  # k: the most mappings feeding one output (1-3)
+        term = v[idx[:, j]]
+        left = left + term
+        if (sign[:, j] < 0).any():
+            term = term * _per_mapping(sign[:, j].astype(dtype), lanes)
+        right = right + term
+    shape = (cm.n_outputs,) + jnp.broadcast_shapes(v.shape[1:], lanes)
+    return jnp.broadcast_to(left, shape), jnp.broadcast_to(right, shape)
 
 
 _PART_RANGE = {"flap": (-1.0, 1.0), "slat": (0.0, 1.0), "spoiler": (0.0, 1.0)}
