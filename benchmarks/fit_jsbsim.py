@@ -1,17 +1,31 @@
-"""Fit the C172-like config to JSBSim c172p flight data, then predict a held-out manoeuvre.
+"""Fit the C172-like config to JSBSim c172p flights at several conditions; predict others.
 
-    python benchmarks/fit_jsbsim.py          # writes docs/fit-jsbsim.md and docs/fit-jsbsim.png
+    python benchmarks/fit_jsbsim.py          # writes docs/fit-jsbsim.md, docs/fit-jsbsim.png
+                                             # and docs/c172-fitted-to-jsbsim.toml (~20 min)
+    python benchmarks/fit_jsbsim.py --quick  # two parameter groups, fewer iterations
+                                             # (a check of the script: out/fit-jsbsim-quick.md)
 
-Training data: JSBSim's c172p trimmed at 55 m/s, 1000 m, flown through an elevator 3-2-1-1,
-an aileron doublet, a rudder doublet and a throttle step (40 s, recorded at 120 Hz and
-resampled to the 50 Hz simulation step). Held out: a different manoeuvre (elevator
-doublets, an aileron 3-2-1-1 and a throttle reduction) not used in the fit. The prediction
-error is the RMS error of flightjax's simulation from the measured state at the start of
-each 5 s window (so that the comparison is of the dynamics, not of a 40 s drift).
+Training data: JSBSim's c172p trimmed straight and level at four conditions inside
+40-65 m/s and 300-2000 m (flaps up), each flown through a training manoeuvre (elevator
+3-2-1-1s and doublets, aileron and rudder doublets, throttle steps), 40 s recorded at
+120 Hz and resampled to the 50 Hz simulation step. Held out: four other conditions in the
+same range, flown through manoeuvres that are not in the training data (elevator doublets,
+aileron 3-2-1-1s, rudder 3-2-1-1s, throttle reductions and increases). Each fit is output
+error with 2 s multiple-shooting segments (every flight, each with its own trim), solved by
+Levenberg-Marquardt to convergence; a parameter the data cannot determine is held at its
+prior (`fit(unidentifiable="fix")`). The parameter groups are added one at a time, each fit
+starting from the previous one's result, and the held-out error is reported after each.
+
+The prediction errors are RMS errors of open-loop predictions from the measured state
+with the measured controls (`fj.prediction_error`): over 20 s (each 40 s flight as two
+20 s predictions) and over 5 s windows. The goal (issue 18): held-out 20 s predictions
+within airspeed 1 m/s, altitude 10 m, pitch 1 deg and roll 3 deg RMS, and 5 s windows
+within half of that.
 """
 
 from __future__ import annotations
 
+import argparse
 import datetime
 import pathlib
 import sys
@@ -26,97 +40,204 @@ import numpy as np  # noqa: E402
 
 import flightjax as fj  # noqa: E402
 from flightjax import manoeuvres as mn  # noqa: E402
-from flightjax._identification.fit import IdentifiabilityWarning  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-DT, WINDOW = 0.02, 5.0
-FIT = ["wing*.c0", "wing*.cz", "wing*.cz0", "htail*.cz", "htail*.cz0", "fin*.cz",
-       "fuselage.c0", "landing_gear.c0", "prop.J0", "prop.F0",
-       "htail*.control_gain[0]", "wing*.control_gain[1]", "fin*.control_gain[2]"]
+DT, SEGMENT, SECONDS = 0.02, 2.0, 40.0
+GOAL_20S = {"airspeed": 1.0, "altitude": 10.0, "pitch": 1.0, "roll": 3.0}
+UNITS = {"airspeed": "m/s", "altitude": "m", "pitch": "deg", "roll": "deg"}
 
-TRAIN = (mn.input_3211("elevator", 0.1, 2.0, 1.0) + mn.doublet("aileron", 0.15, 12.0, 2.0)
-         + mn.doublet("rudder", 0.2, 18.0, 2.0) + mn.throttle_step(0.2, 25.0)
-         + mn.doublet("elevator", -0.08, 32.0, 2.0))
-HELD_OUT = (mn.doublet("elevator", 0.12, 2.0, 3.0) + mn.input_3211("aileron", 0.1, 9.0, 0.8)
-            + mn.throttle_step(-0.25, 18.0) + mn.doublet("rudder", -0.15, 26.0, 3.0))
+TRAIN_A = (mn.input_3211("elevator", 0.1, 2.0, 1.0) + mn.doublet("aileron", 0.15, 12.0, 2.0)
+           + mn.doublet("rudder", 0.2, 18.0, 2.0) + mn.throttle_step(0.2, 25.0)
+           + mn.doublet("elevator", -0.08, 32.0, 2.0))
+TRAIN_B = (mn.doublet("elevator", -0.1, 2.0, 1.5) + mn.doublet("rudder", -0.15, 8.0, 1.5)
+           + mn.doublet("aileron", -0.12, 14.0, 1.5) + mn.throttle_step(-0.2, 22.0)
+           + mn.input_3211("elevator", -0.06, 30.0, 0.8))
+HELD_C = (mn.doublet("elevator", 0.12, 2.0, 3.0) + mn.input_3211("aileron", 0.1, 9.0, 0.8)
+          + mn.throttle_step(-0.25, 18.0) + mn.doublet("rudder", -0.15, 26.0, 3.0))
+HELD_D = (mn.input_3211("rudder", 0.12, 2.0, 0.7) + mn.input_3211("elevator", -0.08, 10.0, 0.7)
+          + mn.throttle_step(0.15, 20.0) + mn.doublet("aileron", 0.2, 28.0, 1.0))
+
+#: (airspeed m/s, altitude m, manoeuvre name, manoeuvre)
+TRAIN = [(42.0, 500.0, "train A", TRAIN_A), (52.0, 1800.0, "train B", TRAIN_B),
+         (60.0, 900.0, "train A", TRAIN_A), (65.0, 1400.0, "train B", TRAIN_B)]
+HELD_OUT = [(40.0, 1500.0, "held C", HELD_C), (47.0, 300.0, "held D", HELD_D),
+            (55.0, 1000.0, "held C", HELD_C), (63.0, 2000.0, "held D", HELD_D)]
+
+#: The parameter groups, added in this order (patterns of fj.fit; one shared factor or
+#: offset per pattern). Positive coefficients are bounded to [1/5, 5] times the config's
+#: value (BOUND_FACTOR): a drag area or a lift slope outside that is not the same aircraft.
+GROUPS = [
+    ("lift, drag and thrust", ["wing*.c0", "wing*.cz", "wing*.cz0", "fuselage.c0",
+                               "landing_gear.c0", "prop.J0", "prop.F0"]),
+    ("pitch: tail and elevator", ["htail*.cz", "htail*.cz0", "htail*.control_gain[0]"]),
+    ("lateral-directional: fin, aileron, rudder", ["fin*.cz", "fin*.cz0",
+                                                   "wing*.control_gain[1]",
+                                                   "fin*.control_gain[2]"]),
+    ("power and the propeller's torque", ["prop.engine.power_sl", "prop.radius"]),
+]
+BOUND_FACTOR = 5.0
+STEPS, TOL = 80, 1e-7
 
 
-def windows_error(aircraft, data) -> dict:
-    """RMS errors of simulations restarted from the measured state every WINDOW s."""
-    g = data.resample(DT)
-    n_win = int(WINDOW / DT)
-    errs = {"airspeed [m/s]": [], "altitude [m]": [], "pitch [deg]": [], "roll [deg]": [],
-            "q [deg/s]": [], "p [deg/s]": []}
-    for k0 in range(0, g.n_samples - n_win, n_win):
-        w = g[k0:k0 + n_win + 1]
-        traj = fj.simulate(aircraft, w.initial_state(), DT, n_win, controls=w.controls())
-        sim = fj.FlightData(t=np.asarray(w.t), p_w=np.asarray(traj.p_w),
-                            v_w=np.asarray(traj.v_w), q_wb=np.asarray(traj.q_wb),
-                            omega_b=np.asarray(traj.omega_b))
-        a_m, a_s = np.asarray(w.air_data()[0]), np.asarray(sim.air_data()[0])
-        e_m, e_s = np.degrees(np.asarray(w.euler())), np.degrees(np.asarray(sim.euler()))
-        errs["airspeed [m/s]"].append(a_s - a_m)
-        errs["altitude [m]"].append(np.asarray(sim.p_w)[:, 2] - np.asarray(w.p_w)[:, 2])
-        errs["pitch [deg]"].append(e_s[:, 1] - e_m[:, 1])
-        errs["roll [deg]"].append(e_s[:, 0] - e_m[:, 0])
-        errs["q [deg/s]"].append(np.degrees(np.asarray(sim.omega_b)[:, 1]
-                                            - np.asarray(w.omega_b)[:, 1]))
-        errs["p [deg/s]"].append(np.degrees(np.asarray(sim.omega_b)[:, 0]
-                                            - np.asarray(w.omega_b)[:, 0]))
-    return {k: float(np.sqrt(np.mean(np.concatenate(v) ** 2))) for k, v in errs.items()}
+def record(conditions):
+    return [fj.jsbsim.record("c172p", m, seconds=SECONDS, airspeed_mps=v, altitude_m=h)
+            for v, h, _, m in conditions]
+
+
+def errors(aircraft, flights):
+    """Per flight and pooled: 20 s and 5 s prediction errors."""
+    per = [(fj.prediction_error(aircraft, f, horizon=20.0, dt=DT),
+            fj.prediction_error(aircraft, f, horizon=5.0, dt=DT)) for f in flights]
+    pooled = (fj.prediction_error(aircraft, flights, horizon=20.0, dt=DT),
+              fj.prediction_error(aircraft, flights, horizon=5.0, dt=DT))
+    return per, pooled
+
+
+def bounded(config, patterns):
+    """:class:`fj.Param` of each pattern, bounded (positive coefficients) from the config."""
+    out = []
+    for p in patterns:
+        space = fj.ParameterSpace(config, [p])
+        if space.transforms[0] == "log":
+            v = abs(float(space.values(np.zeros(1))[0]))
+            out.append(fj.Param(p, bounds=(v / BOUND_FACTOR, v * BOUND_FACTOR)))
+        else:
+            out.append(fj.Param(p))
+    return out
+
+
+def trims(aircraft, conditions, flights):
+    """flightjax's trim against JSBSim's at each condition (alpha, throttle, elevator,
+    aileron, rudder)."""
+    rows = []
+    for (v, h, _, _), f in zip(conditions, flights, strict=True):
+        md = f.metadata
+        js = [np.degrees(md["trim_alpha_rad"]), md["trim_throttle"], md["trim_elevator"],
+              md["trim_aileron"], md["trim_rudder"]]
+        try:
+            r = fj.trim(aircraft, v, h)
+            c = r.controls
+            ours = [np.degrees(float(r.alpha)), float(c.throttle), float(c.elevator),
+                    float(c.aileron), float(c.rudder)]
+        except fj.TrimError as e:
+            ours = [str(e).split(":")[1].strip()[:40]] + [""] * 4
+        rows.append((v, h, js, ours))
+    return rows
+
+
+def fmt(x, digits=3):
+    return x if isinstance(x, str) else f"{x:.{digits}g}"
 
 
 def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true",
+                    help="two parameter groups and 30 iterations (a check, not the figures)")
+    args = ap.parse_args()
+    groups = GROUPS[:2] if args.quick else GROUPS
+    steps = 30 if args.quick else STEPS
     cfg = fj.load_aircraft(ROOT / "configs" / "c172.toml")
     t0 = time.perf_counter()
-    train = fj.jsbsim.record("c172p", TRAIN, seconds=40.0, airspeed_mps=55.0,
-                             altitude_m=1000.0)
-    held = fj.jsbsim.record("c172p", HELD_OUT, seconds=40.0, airspeed_mps=55.0,
-                            altitude_m=1000.0)
+    train, held = record(TRAIN), record(HELD_OUT)
     t_rec = time.perf_counter() - t0
-    before = {"train": windows_error(cfg.aircraft, train),
-              "held out": windows_error(cfg.aircraft, held)}
+    before = {"train": errors(cfg.aircraft, train), "held": errors(cfg.aircraft, held)}
+    aircraft, selected, stages, results = cfg.aircraft, [], [], []
     t0 = time.perf_counter()
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", IdentifiabilityWarning)
-        res = fj.fit(cfg.aircraft, train, FIT, dt=DT, segment_seconds=2.0, steps=60,
-                     callback=lambda i, loss, g: print(f"  iteration {i}: loss {loss:.5g}",
-                                                       file=sys.stderr))
+    for name, patterns in groups:
+        selected = selected + patterns
+        t1 = time.perf_counter()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", fj.IdentifiabilityWarning)
+            res = fj.fit(aircraft, train, bounded(cfg.aircraft, selected), dt=DT,
+                         segment_seconds=SEGMENT, steps=steps, tol=TOL,
+                         callback=lambda i, loss, g: print(f"  {name}: iteration {i}: loss "
+                                                           f"{loss:.5g}", file=sys.stderr))
+        aircraft = res.aircraft
+        e_tr, e_ho = errors(aircraft, train)[1], errors(aircraft, held)[1]
+        stages.append((name, len(selected), res, time.perf_counter() - t1, e_tr, e_ho))
+        results.append(res)
+        print(f"{name}: {res.message}; held out 20 s: {e_ho[0]}", file=sys.stderr)
     t_fit = time.perf_counter() - t0
-    after = {"train": windows_error(res.aircraft, train),
-             "held out": windows_error(res.aircraft, held)}
-    fj.save_aircraft(res.aircraft, ROOT / "docs" / "c172-fitted-to-jsbsim.toml",
-                     name="c172-like fitted to JSBSim c172p", cruise_speed=55.0,
-                     cruise_altitude=1000.0)
-    lines = ["# Fitting the C172-like config to JSBSim c172p data", "",
+    after = {"train": errors(aircraft, train), "held": errors(aircraft, held)}
+    if not args.quick:
+        fj.save_aircraft(aircraft, ROOT / "docs" / "c172-fitted-to-jsbsim.toml",
+                         name="c172-like fitted to JSBSim c172p (4 conditions)",
+                         cruise_speed=55.0, cruise_altitude=1000.0)
+    doc = __doc__.strip().split("\n\n")
+    lines = ["# Fitting the C172-like config to JSBSim c172p flights at several conditions", "",
              f"Measured {datetime.date.today().isoformat()} with "
-             "`python benchmarks/fit_jsbsim.py` (float64; recording "
-             f"{t_rec:.0f} s, fit {t_fit:.0f} s on 2 cores).", "",
-             __doc__.strip().split("\n\n")[2].replace("\n", " "), "",
-             f"Fitted: {', '.join(f'`{p}`' for p in FIT)} (output error, 2 s segments with "
-             f"free initial states, Levenberg-Marquardt, {res.message}; loss "
-             f"{res.loss_history[0]:.4g} -> {res.loss_history[-1]:.4g}).", "",
-             "## Prediction error (RMS over 5 s windows)", "",
-             "| channel | train, before | train, after | held out, before | held out, after |",
-             "|---|---|---|---|---|"]
-    for k in before["train"]:
-        lines.append(f"| {k} | {before['train'][k]:.3f} | {after['train'][k]:.3f} | "
-                     f"{before['held out'][k]:.3f} | {after['held out'][k]:.3f} |")
-    lines += ["", "## Fitted parameters", "", "```", res.table(), "```", ""]
-    if caught:
-        lines += ["Warnings:", ""] + [f"- {w.message}" for w in caught] + [""]
-    lines += ["The fitted aircraft is saved as `docs/c172-fitted-to-jsbsim.toml`.", ""]
-    text = "\n".join(lines)
-    (ROOT / "docs" / "fit-jsbsim.md").write_text(text)
-    print(text)
-    try:
-        from flightjax._cli import _fit_plot
+             f"`python benchmarks/fit_jsbsim.py{' --quick' if args.quick else ''}` (float64; "
+             f"recording {t_rec:.0f} s, fits {t_fit:.0f} s on 2 cores).", "",
+             doc[2].replace("\n", " "), "", doc[3].replace("\n", " "), "",
+             "## Held-out prediction error against the goal", ""]
+    final20, final5 = after["held"][1]
+    lines += ["| channel | goal, 20 s | held out 20 s, before | held out 20 s, after | "
+              "worst held-out condition, 20 s | goal, 5 s | held out 5 s, after | met |",
+              "|---|---|---|---|---|---|---|---|"]
+    for k, g in GOAL_20S.items():
+        worst = max(getattr(p[0], k) for p in after["held"][0])
+        ok = getattr(final20, k) <= g and getattr(final5, k) <= g / 2
+        lines.append(f"| {k} [{UNITS[k]}] | {g:g} | {fmt(getattr(before['held'][1][0], k))} | "
+                     f"{fmt(getattr(final20, k))} | {fmt(worst)} | {g / 2:g} | "
+                     f"{fmt(getattr(final5, k))} | {'yes' if ok else 'no'} |")
+    lines += ["", "## How the error moved with each parameter group", "",
+              "Pooled RMS over the training flights and over the held-out flights (20 s "
+              "predictions; 5 s windows in brackets).", "",
+              "| stage | parameters | fit | train: airspeed, altitude, pitch, roll | "
+              "held out: airspeed, altitude, pitch, roll | fixed at prior |",
+              "|---|---|---|---|---|---|"]
 
-        _fit_plot(held.resample(DT).crop(0.0, 10.0), cfg.aircraft, res.aircraft,
-                  ROOT / "docs" / "fit-jsbsim.png",
-                  "held-out JSBSim manoeuvre: measured vs flightjax before/after the fit")
-    except ImportError:
-        pass
+    def four(e20, e5):
+        return ", ".join(f"{fmt(getattr(e20, k))} ({fmt(getattr(e5, k))})" for k in GOAL_20S)
+
+    lines.append(f"| config (no fit) | 0 | | {four(*before['train'][1])} | "
+                 f"{four(*before['held'][1])} | |")
+    for name, n, res, t, e_tr, e_ho in stages:
+        lines.append(f"| + {name} | {n} | {res.message.split(';')[0]}, loss "
+                     f"{res.loss_history[0]:.4g} -> {res.loss_history[-1]:.4g}, {t:.0f} s | "
+                     f"{four(*e_tr)} | {four(*e_ho)} | {', '.join(res.fixed) or 'none'} |")
+    lines += ["", "## Per flight (after the last fit; before it in brackets)", "",
+              "| flight | condition | manoeuvre | 20 s: airspeed, altitude, pitch, roll | "
+              "5 s: airspeed, altitude, pitch, roll |", "|---|---|---|---|---|"]
+    for kind, conds in (("train", TRAIN), ("held", HELD_OUT)):
+        for i, (v, h, mname, _) in enumerate(conds):
+            a20, a5 = after[kind][0][i]
+            b20, b5 = before[kind][0][i]
+            c20 = ", ".join(f"{fmt(getattr(a20, k))} ({fmt(getattr(b20, k))})" for k in GOAL_20S)
+            c5 = ", ".join(f"{fmt(getattr(a5, k))} ({fmt(getattr(b5, k))})" for k in GOAL_20S)
+            lines.append(f"| {'train' if kind == 'train' else 'held out'} {i + 1} | "
+                         f"{v:g} m/s, {h:g} m | {mname} | {c20} | {c5} |")
+    lines += ["", "## Trim of the fitted model against JSBSim's", "",
+              "Straight and level at each condition: JSBSim's trim, then flightjax's "
+              "(`fj.trim` of the fitted aircraft). Where the two differ, the recorded "
+              "controls hold flightjax off its equilibrium and the predictions drift even "
+              "hands off.", "",
+              "| condition | alpha [deg] | throttle | elevator | aileron | rudder |",
+              "|---|---|---|---|---|---|"]
+    for v, h, js, ours in trims(aircraft, TRAIN + HELD_OUT, train + held):
+        cells = " | ".join(f"{fmt(a, 3)} / {fmt(b, 3)}" for a, b in zip(js, ours, strict=True))
+        lines.append(f"| {v:g} m/s, {h:g} m | {cells} |")
+    res = results[-1]
+    lines += ["", "## Fitted parameters (last stage)", "", "```", res.table(), "```", ""]
+    if res.warnings:
+        lines += ["Warnings:", ""] + [f"- {w}" for w in res.warnings] + [""]
+    if not args.quick:
+        lines += ["The fitted aircraft is saved as `docs/c172-fitted-to-jsbsim.toml`.", ""]
+    text = "\n".join(lines)
+    out = ROOT / "docs" / "fit-jsbsim.md" if not args.quick else ROOT / "out" / "fit-jsbsim-quick.md"
+    out.parent.mkdir(exist_ok=True)
+    out.write_text(text)
+    print(text)
+    if not args.quick:
+        try:
+            from flightjax._cli import _fit_plot
+
+            _fit_plot(held[2].resample(DT).crop(0.0, 20.0), cfg.aircraft, aircraft,
+                      ROOT / "docs" / "fit-jsbsim.png",
+                      "held-out JSBSim flight (55 m/s, 1000 m): measured vs flightjax "
+                      "before/after the fit")
+        except ImportError:
+            pass
     return 0
 
 

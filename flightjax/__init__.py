@@ -48,6 +48,8 @@ from ._identification.fit import make_problem as make_problem
 from ._identification.parameters import Param as Param
 from ._identification.parameters import ParameterSpace as ParameterSpace
 from ._identification.parameters import coefficient_names as coefficient_names
+from ._identification.prediction import PredictionError as PredictionError
+from ._identification.prediction import prediction_error as prediction_error
 from ._identification.twin import synthetic_flight as synthetic_flight
 from ._io.config import AircraftConfig as AircraftConfig
 from ._io.config import ConfigError as ConfigError

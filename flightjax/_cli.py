@@ -361,6 +361,7 @@ def _fit_checkpoint(args):
     problem = fingerprint(*files, {"fit": args.fit, "method": args.method,
                                    "optimizer": args.optimizer, "dt": args.dt,
                                    "segment": args.segment, "tol": args.tol,
+                                   "unidentifiable": args.unidentifiable,
                                    "dtype": str(jnp.result_type(float))})
     checkpointer = FitCheckpointer(args.checkpoint, problem, args.checkpoint_every)
     if not args.resume:
@@ -375,6 +376,34 @@ def _fit_checkpoint(args):
     return checkpointer, state
 
 
+def _validation_table(paths, flights, before, after, horizons, dt) -> str:
+    """The held-out prediction errors of `before` and `after` on `flights` (read from
+    `paths`), per flight and horizon, as a text table (flightjax.prediction_error)."""
+    from ._identification.prediction import prediction_error
+    from ._validation import InputError
+
+    keys = ("airspeed", "altitude", "pitch", "roll")
+    head = (f"{'held-out flight':28s} {'horizon':>8s}  " + "  ".join(
+        f"{k + (' [m/s]' if k == 'airspeed' else ' [m]' if k == 'altitude' else ' [deg]'):>19s}"
+        for k in keys))
+    lines = ["held-out prediction error (RMS, open loop from the measured state with the "
+             "recorded controls; before -> after the fit):", head, "-" * len(head)]
+    rows = [(os.path.basename(p), [f]) for p, f in zip(paths, flights, strict=True)]
+    if len(flights) > 1:
+        rows.append((f"all {len(flights)} flights", flights))
+    for name, fl in rows:
+        for h in horizons:
+            try:
+                e0 = prediction_error(before, fl, horizon=h, dt=dt)
+                e1 = prediction_error(after, fl, horizon=h, dt=dt)
+            except InputError as e:  # a flight shorter than the horizon
+                lines.append(f"{name:28s} {h:7g}s  ({e})")
+                continue
+            cells = "  ".join(f"{getattr(e0, k):8.3g} -> {getattr(e1, k):7.3g}" for k in keys)
+            lines.append(f"{name:28s} {h:7g}s  {cells}")
+    return "\n".join(lines)
+
+
 def cmd_fit(args) -> int:
     import warnings
 
@@ -385,6 +414,11 @@ def cmd_fit(args) -> int:
     checkpoint, resume = _fit_checkpoint(args)
     cfg = _load(args.config, args.x64, args)
     flights = [load_flight(p) for p in args.data]
+    held_out = [load_flight(p) for p in args.validate or ()]  # read before a long fit
+    if any(not (h > 0 and math.isfinite(h)) for h in args.horizon):
+        from ._validation import InputError
+
+        raise InputError(f"--horizon: must be seconds > 0, got {args.horizon}")
     start = time.perf_counter()
     total = args.steps or DEFAULT_STEPS[args.optimizer]
 
@@ -397,7 +431,8 @@ def cmd_fit(args) -> int:
         warnings.simplefilter("always", IdentifiabilityWarning)
         result = fit(cfg.aircraft, flights, args.fit, method=args.method, steps=args.steps,
                      optimizer=args.optimizer, dt=args.dt, segment_seconds=args.segment,
-                     tol=args.tol, callback=progress, checkpoint=checkpoint, resume=resume)
+                     tol=args.tol, callback=progress, checkpoint=checkpoint, resume=resume,
+                     unidentifiable=args.unidentifiable)
     print(file=sys.stderr)
     truth = flights[0].metadata.get("true_values") if flights[0].metadata else None
     print(result.table(dict(truth) if isinstance(truth, dict) else None))
@@ -413,6 +448,9 @@ def cmd_fit(args) -> int:
           "when flown with the fitted aircraft")
     for w in caught:
         print(f"warning: {w.message}")
+    if args.validate:
+        print(_validation_table(args.validate, held_out, cfg.aircraft, result.aircraft,
+                                args.horizon, args.dt))
     if args.out:
         save_aircraft(result.aircraft, args.out, name=cfg.name + "-fitted",
                       cruise_speed=cfg.cruise_speed, cruise_altitude=cfg.cruise_altitude)
@@ -506,6 +544,15 @@ def build_parser() -> argparse.ArgumentParser:
                    "float64, 1e-5 in float32; 0: run all --steps)")
     p.add_argument("--segment", type=float, default=2.0,
                    help="multiple-shooting segment length, s (output error)")
+    p.add_argument("--validate", nargs="+", default=None, metavar="FILE",
+                   help="held-out flight files: print the RMS error of open-loop predictions "
+                   "of them (airspeed, altitude, pitch, roll) before and after the fit")
+    p.add_argument("--horizon", nargs="+", type=float, default=[5.0, 20.0], metavar="S",
+                   help="prediction horizons of --validate, s (default 5 20: each flight "
+                   "cut into windows of that length, each predicted from its measured start)")
+    p.add_argument("--unidentifiable", choices=("fix", "report"), default="fix",
+                   help="a parameter the data cannot determine: hold it at the config's "
+                   "value and fit the rest again (fix, default), or only report it")
     p.add_argument("--out", default=None, help="write the fitted aircraft to this TOML file")
     p.add_argument("--plot", default=None,
                    help="PNG of measured vs simulated trajectories before and after")

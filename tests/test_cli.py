@@ -2,6 +2,8 @@
 
 import pathlib
 
+import equinox as eqx
+
 import numpy as np
 import pytest
 
@@ -83,3 +85,42 @@ def test_fit_command_writes_fitted_config_and_plot(tmp_path, capsys):
     fitted = fj.load_aircraft(out)
     assert fitted.aircraft.n_surfaces == cfg.aircraft.n_surfaces
     assert png.stat().st_size > 10_000
+
+
+def test_fit_command_takes_several_flights_and_validates_on_held_out_ones(tmp_path, capsys):
+    """`flightjax fit CONFIG A.csv B.csv --validate C.csv`: two training flights at two
+    conditions, one held-out flight at a third, its prediction errors before and after."""
+    import jax
+
+    from flightjax import manoeuvres as mn
+
+    cfg = fj.load_aircraft(C172)
+    truth = cfg.aircraft
+    files = []
+    for i, (v, m) in enumerate([(48.0, mn.input_3211("elevator", 0.1, 0.5, 0.5)),
+                                (58.0, mn.doublet("elevator", -0.1, 0.5, 1.0)),
+                                (53.0, mn.doublet("elevator", 0.08, 1.0, 1.0))]):
+        r = fj.trim(truth, v, 1000.0)
+        data = fj.synthetic_flight(truth, r.state, r.controls, m, 4.0, 0.02,
+                                   key=jax.random.PRNGKey(10 + i))
+        files.append(tmp_path / f"flight{i}.csv")
+        fj.write_csv(data, files[-1])
+    start = tmp_path / "start.toml"  # the wing's force scale 25 % high
+    wrong = eqx.tree_at(lambda a: a.surfaces.c0, truth, truth.surfaces.c0 * np.where(
+        [n.startswith("wing[") for n in truth.surface_names], 1.25, 1.0))
+    fj.save_aircraft(wrong, start, name="c172-off", cruise_speed=55.0, cruise_altitude=1000.0)
+    code = main(["--x64", "fit", str(start), str(files[0]), str(files[1]), "--fit",
+                 "wing*.c0", "--steps", "15", "--validate", str(files[2]), "--horizon", "2",
+                 "4"])
+    assert code == 0
+    out = capsys.readouterr().out
+    assert "held-out prediction error" in out
+    rows = [ln for ln in out.splitlines() if ln.startswith("flight2.csv")]
+    assert [ln.split()[1] for ln in rows] == ["2s", "4s"]
+    # before -> after for airspeed, altitude, pitch, roll: the fit brings the altitude and
+    # pitch errors of the held-out flight down (the wrong wing climbs away from the truth)
+    cells = rows[1].split()[2:]
+    pairs = [(float(cells[i]), float(cells[i + 2])) for i in range(0, 12, 3)]
+    assert pairs[1][1] < 0.5 * pairs[1][0] and pairs[2][1] < 0.5 * pairs[2][0], rows
+    with pytest.raises(SystemExit):
+        main(["fit", C172, str(files[0]), "--fit", "wing*.c0", "--validate"])

@@ -128,7 +128,7 @@ def test_cruise_only_flight_says_stall_parameters_are_not_identifiable(c172):
                               key=jax.random.PRNGKey(2))
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", IdentifiabilityWarning)
-        res = fit(ac, cruise, SELECT, theta0=OFF, weights=WEIGHTS)
+        res = fit(ac, cruise, SELECT, theta0=OFF, weights=WEIGHTS, unidentifiable="report")
     said = [str(w.message) for w in caught if w.category is IdentifiabilityWarning]
     assert any("wing*.stall_peak is not identifiable" in m for m in said), said
     assert list(res.warnings) == said
@@ -139,6 +139,22 @@ def test_cruise_only_flight_says_stall_parameters_are_not_identifiable(c172):
     assert res.correlation[i, j] < -0.99
     prod = res.values[i] * res.values[j] / (res.initial[i] * res.initial[j])
     assert prod == pytest.approx(1.0, abs=0.02)
+    assert not res.fixed  # "report" leaves them free
+
+    # the default holds one of the pair at its prior (here the truth); the other is then
+    # determined, and the product is fitted as before
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", IdentifiabilityWarning)
+        held = fit(ac, cruise, SELECT, theta0=OFF, weights=WEIGHTS)
+    assert len(held.fixed) == 1 and held.fixed[0] in ("wing*.cz", "wing*.stall_peak")
+    k = held.names.index(held.fixed[0])
+    other = j if k == i else i
+    assert held.theta[k] == 0.0 and held.values[k] == held.initial[k]
+    assert held.identifiable[other] and not held.identifiable[k]
+    assert np.all(held.identifiable[[n not in held.fixed for n in held.names]])
+    assert held.values[other] == pytest.approx(held.initial[other], rel=0.02)
+    assert "held at their prior" in held.message and "(not identifiable: held" in held.table()
+    assert any("held at its prior value" in str(w.message) for w in caught)
 
 
 def test_bad_data_is_a_clear_error(c172, stall_data):
@@ -158,6 +174,48 @@ def test_bad_data_is_a_clear_error(c172, stall_data):
         t = np.asarray(stall_data.t).copy()
         t[5] = t[3]
         stall_data.replace(t=t)
+
+
+def test_a_parameter_the_data_cannot_see_is_held_at_its_prior(c172, stall_data):
+    """fuselage.control_gain[0] is 0 (the fuselage is tied to no control): its scale factor
+    changes nothing, its Jacobian column is zero. "report" flags it; the default holds it
+    at the starting aircraft's value and fits the rest."""
+    ac, _ = c172
+    short = stall_data.crop(0.0, 4.0)
+    sel = ["wing*.c0", "fuselage.control_gain[0]"]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", IdentifiabilityWarning)
+        res = fit(ac, short, sel, method="equation_error", theta0=np.log([1.2, 3.0]),
+                  weights=WEIGHTS)
+    assert res.fixed == ("fuselage.control_gain[0]",)
+    assert res.theta[1] == 0.0 and res.identifiable.tolist() == [True, False]
+    assert res.values[0] == pytest.approx(res.initial[0], rel=0.01)  # c0 recovered
+    assert np.isnan(res.correlation[1, 0]) and res.correlation[0, 0] == pytest.approx(1.0)
+    assert [str(w.message) for w in caught] == list(res.warnings)
+    assert "held at its prior value" in res.warnings[0]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", IdentifiabilityWarning)
+        flagged = fit(ac, short, sel, method="equation_error", theta0=np.log([1.2, 3.0]),
+                      weights=WEIGHTS, unidentifiable="report")
+    assert not flagged.fixed and not flagged.identifiable[1]
+    assert flagged.theta[1] == pytest.approx(np.log(3.0))  # untouched, not fitted
+    with pytest.raises(fj.InputError, match="unidentifiable: must be 'fix' or 'report'"):
+        fit(ac, short, sel, method="equation_error", unidentifiable="drop")
+
+
+def test_the_prior_value_of_each_transform(c172):
+    from flightjax._identification.fit import _prior_theta
+
+    ac, _ = c172
+    sp = ParameterSpace(ac, ["wing*.c0", "prop.eta_c", "wing*.cz0", "fin*.cz"])
+    c0, eta, cz0, _ = sp.values(np.zeros(sp.size))
+    sp = ParameterSpace(ac, [Param("wing*.c0", prior=(1.1 * c0, 1.0)),
+                             Param("prop.eta_c", prior=(0.5, 0.1)),
+                             Param("wing*.cz0", prior=(cz0 + 0.25, 1.0)), "fin*.cz"])
+    th = np.asarray(_prior_theta(sp))
+    np.testing.assert_allclose(sp.values(th), [1.1 * c0, 0.5, cz0 + 0.25,
+                                               sp.values(np.zeros(4))[3]], rtol=1e-12)
+    assert th[3] == 0.0  # no prior: the starting aircraft's value
 
 
 def test_diverging_fit_stops_and_keeps_the_best(c172, stall_data):
@@ -304,3 +362,55 @@ def test_fits_report_convergence_where_the_loss_and_step_stop_changing(c172):
     J = jax.jacfwd(res)(theta0)
     theta_star = theta0 - jnp.linalg.lstsq(J, res(theta0))[0]
     np.testing.assert_allclose(lm.theta, theta_star, rtol=0, atol=1e-9)
+
+
+@pytest.mark.slow
+def test_a_fit_to_several_conditions_predicts_a_held_out_one(c172):
+    """Two training flights at 46 and 60 m/s, a held-out flight at 53 m/s with another
+    manoeuvre (synthetic twins, sensor noise). The fitted model's held-out prediction
+    error stays within three standard deviations (from the fit's covariance, propagated
+    through the prediction's Jacobian over the horizon) of the error of the truth itself,
+    which is what the noise in the measured initial state leaves; the start was far
+    outside that."""
+    from flightjax._identification.prediction import prediction_error
+
+    truth, _ = c172
+    sel = ["wing*.c0", "htail*.cz", "prop.J0"]
+    off = np.log([1.25, 0.8, 1.1])
+    flights = []
+    for i, (v, h, m) in enumerate([
+            (46.0, 800.0, mn.input_3211("elevator", 0.1, 0.5, 0.6) + mn.throttle_step(0.2, 5.0)),
+            (60.0, 1400.0, mn.doublet("elevator", -0.1, 0.5, 1.0) + mn.throttle_step(-0.2, 4.0)),
+            (53.0, 1100.0, mn.doublet("elevator", 0.1, 1.0, 1.5) + mn.throttle_step(0.15, 6.0))]):
+        r = fj.trim(truth, v, h)
+        flights.append(synthetic_flight(truth, r.state, r.controls, m, 8.0, 0.02,
+                                        key=jax.random.PRNGKey(20 + i)))
+    train, held = flights[:2], flights[2]
+    space = ParameterSpace(truth, sel)
+    start = space.apply(jnp.asarray(off))
+    res = fit(start, train, sel, weights=WEIGHTS, steps=40)
+    assert np.all(res.identifiable) and not res.fixed, res.table()
+    e_truth = prediction_error(truth, held)
+    e_fit = prediction_error(res.aircraft, held)
+    e_start = prediction_error(start, held)
+
+    # the 1-sigma spread of the prediction from the parameters' covariance: jacfwd of the
+    # predicted channels with respect to theta (of the fitted model), times the covariance
+    s0, ctrl, n = held.initial_state(), held.controls(), held.n_samples - 1
+    fitted = ParameterSpace(res.aircraft, sel)
+
+    def predicted(theta):
+        traj = fj.simulate(fitted.apply(theta), s0, 0.02, n, controls=ctrl)
+        e = jax.vmap(fj.rotations.quat_to_euler)(traj.q_wb)
+        return jnp.stack([jnp.linalg.norm(traj.v_w, axis=-1), -traj.p_w[:, 2],
+                          jnp.degrees(e[:, 1]), jnp.degrees(e[:, 0])], axis=-1)[1:]
+
+    J = jax.jacfwd(predicted)(jnp.zeros(3))  # (n, 4, 3)
+    se = res.std_errors / np.abs(res.values)  # theta's standard errors (log scale)
+    sigma = np.sqrt(np.mean(np.einsum("nci,i,nci->nc", J, se**2, J), axis=0))  # (4,)
+    for c, k in enumerate(("airspeed", "altitude", "pitch", "roll")):
+        bound = getattr(e_truth, k) + 3 * sigma[c] + 1e-9
+        assert getattr(e_fit, k) <= bound, (k, getattr(e_fit, k), getattr(e_truth, k), sigma)
+    for k in ("airspeed", "altitude", "pitch"):  # the wrong start is well outside
+        assert getattr(e_start, k) > 3 * (getattr(e_truth, k) + 3 * sigma[
+            ("airspeed", "altitude", "pitch").index(k)]), k

@@ -50,9 +50,13 @@ class FitResult(eqx.Module):
     - `correlation`: ``(p, p)`` parameter correlation matrix.
     - `identifiable`: ``(p,)`` bool, relative standard error below the threshold.
     - `loss_history`: tuple of the losses ``0.5 |r|^2 / n``, the start's first, then one
-      per iteration.
+      per iteration (a refit after holding a parameter at its prior starts with the loss
+      there).
     - `status`: ``"converged"``, ``"max_iterations"`` or ``"diverged"``.
     - `message`: what happened, in words; `warnings`: tuple of identifiability warnings.
+    - `fixed`: names of the parameters held at their prior because the data could not
+      determine them (``fit(unidentifiable="fix")``); their `std_errors` are those they had
+      when last free, their rows of `correlation` NaN.
     """
 
     aircraft: Aircraft
@@ -67,6 +71,7 @@ class FitResult(eqx.Module):
     status: str = eqx.field(static=True, default="")
     message: str = eqx.field(static=True, default="")
     warnings: tuple[str, ...] = eqx.field(static=True, converter=tuple, default=())
+    fixed: tuple[str, ...] = eqx.field(static=True, converter=tuple, default=())
 
     def table(self, true_values: dict | None = None) -> str:
         """A text report: initial, fitted, standard error (and true value if known)."""
@@ -80,7 +85,9 @@ class FitResult(eqx.Module):
             if true_values:
                 t = true_values.get(n)
                 row += f" {t:12.6g}" if t is not None else f" {'':12s}"
-            if not self.identifiable[i]:
+            if n in self.fixed:
+                row += "  (not identifiable: held at its prior)"
+            elif not self.identifiable[i]:
                 row += "  (not identifiable)"
             lines.append(row)
         return "\n".join(lines)
@@ -143,7 +150,7 @@ class _BlockNormalEquations:
 
 @eqx.debug.assert_max_traces(max_traces=None)
 def lm_solve(problem: Problem, theta0, local0, arrays, n_iter: int, lam0: float = 1e-3,
-             tol: float | None = None):
+             tol: float | None = None, free=None, bounds=None):
     """Levenberg-Marquardt iterations on ``0.5 |r|^2`` over the global parameters and the
     per-segment nuisance parameters (pure: jit or vmap it, e.g. over noise realisations).
 
@@ -151,6 +158,16 @@ def lm_solve(problem: Problem, theta0, local0, arrays, n_iter: int, lam0: float 
     and the step of `theta` stalled to `tol` (relative), or the gradient cosine below it
     (default :func:`flightjax._lm.default_tolerance`). A converged iteration leaves the
     point unchanged, so the result is the point where the test first held.
+
+    `free`: ``(p,)`` 1 for the parameters that move, 0 for those held at their value in
+    `theta0` (their rows and columns of the normal equations are replaced by the identity,
+    so the information returned is that of the free parameters given the held ones); None:
+    all free. A runtime array: changing it does not recompile.
+
+    `bounds`: None or ``(lo, hi)``, each ``(p,)`` (in `theta`, infinite where unbounded;
+    :meth:`ParameterSpace.theta_bounds`): every candidate is projected into them before it
+    is evaluated, so a step that leaves them is cut back and kept only if the projected
+    point is better (runtime arrays too).
 
     **Returns** ``(theta, local, lam, losses (n_iter,), info)``: losses are ``0.5 |r|^2``
     after each iteration; `info` is a dict with the marginal Fisher information of `theta`
@@ -164,16 +181,29 @@ def lm_solve(problem: Problem, theta0, local0, arrays, n_iter: int, lam0: float 
     # evaluates them once, at the candidate (residuals and Jacobian together), so the
     # compiled program holds a single copy of the Jacobian. The first iteration's "step"
     # is zero (zero normal equations): it evaluates the starting point.
+    dtype = theta0.dtype
+    free = jnp.ones(theta0.shape[0], dtype) if free is None else jnp.asarray(free, dtype)
+
     def evaluate(x):
         r, Hgg, gg, Hgl, Hll, gl = normal_equations(problem, x[0], x[1], arrays)
-        return 0.5 * jnp.sum(r**2), (Hgg, gg, Hgl, Hll, gl)
+        Hgg = Hgg * free[:, None] * free[None, :] + jnp.diag(1.0 - free)
+        return 0.5 * jnp.sum(r**2), (Hgg, gg * free, Hgl * free[None, :, None], Hll, gl)
 
-    dtype = theta0.dtype
     tol = _lm.default_tolerance(dtype) if tol is None else tol
     linear = _BlockNormalEquations(problem.n_local)
 
+    if bounds is None:
+        project = None
+    else:
+        lo, hi = (jnp.asarray(b, dtype) for b in bounds)
+        theta0 = jnp.clip(theta0, lo, hi)
+
+        def project(x):
+            return (jnp.clip(x[0], lo, hi), x[1])
+
     def body(carry, _):
-        carry = _lm.iterate(carry, evaluate, linear, tol, tol, measured=lambda x: x[0])
+        carry = _lm.iterate(carry, evaluate, linear, tol, tol, project=project,
+                            measured=lambda x: x[0])
         return carry, (carry.loss, carry.converged)
 
     p, k, S = theta0.shape[0], problem.n_local, problem.n_segments
@@ -213,7 +243,7 @@ def _restored(resume: dict, **templates) -> dict:
     """The trees of a resumed fit state, rebuilt like `templates` (checked)."""
     from .checkpoint import CheckpointError, restore_like
 
-    trees = resume.get("trees", {})
+    trees = {k: v for k, v in resume.get("trees", {}).items() if k != "phase"}  # fit's own
     if set(trees) != set(templates):
         raise CheckpointError(f"resume: the saved fit has {sorted(trees)}, this fit needs "
                               f"{sorted(templates)} (another optimizer?)")
@@ -227,7 +257,8 @@ def _restored(resume: dict, **templates) -> dict:
 
 @functools.lru_cache(maxsize=_MAX_CACHED_MODELS)
 def _lm_program(model: Problem, n_iter: int, tol: float | None = None):
-    return jax.jit(lambda th, loc, lam, arr: lm_solve(model, th, loc, arr, n_iter, lam, tol))
+    return jax.jit(lambda th, loc, lam, arr, free, lo, hi: lm_solve(
+        model, th, loc, arr, n_iter, lam, tol, free, (lo, hi)))
 
 
 @functools.lru_cache(maxsize=_MAX_CACHED_MODELS)
@@ -239,7 +270,7 @@ def _loss_program(model: Problem):
 @functools.lru_cache(maxsize=_MAX_CACHED_MODELS)
 def _adam_program(model: Problem, opt, chunk: int, tol: float | None = None):
     """`chunk` iterations of an optax optimizer: ``(params, opt_state, prev, g0, best,
-    arr) -> (params, opt_state, best, losses, grad_norms, converged)``.
+    arr, free) -> (params, opt_state, best, losses, grad_norms, converged)``.
 
     Iteration ``i`` evaluates the loss and gradient at its `params` (``losses[i]``,
     ``grad_norms[i]``), and has converged when the loss and the update of `theta` have
@@ -253,12 +284,13 @@ def _adam_program(model: Problem, opt, chunk: int, tol: float | None = None):
     loss = _loss_program(model)
 
     @jax.jit
-    def run(params, st, prev, g0, best, arr):
+    def run(params, st, prev, g0, best, arr, free):
         rtol = _lm.default_tolerance(params[0].dtype) if tol is None else tol
 
         def body(c, _):
             params, st, prev, g0, best, done = c
             value, g = jax.value_and_grad(lambda pr: loss(*pr, arr))(params)
+            g = (g[0] * free, g[1])
             upd, st_new = opt.update(g, st, params)
             gn = jnp.sqrt(sum(jnp.sum(x**2) for x in jax.tree.leaves(g)))
             g0 = jnp.where(jnp.isfinite(g0), g0, gn)
@@ -292,7 +324,7 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
         method: str = "output_error", optimizer: str | Any = "lm", steps: int | None = None,
         dt: float | None = None, segment_seconds: float = 2.0, weights: dict | None = None,
         tol: float | None = None, identifiability_threshold: float = 0.3,
-        callback: Callable | None = None, iterations_per_call: int = 5, theta0=None,
+        unidentifiable: str = "fix", callback: Callable | None = None, iterations_per_call: int = 5, theta0=None,
         checkpoint: Callable | None = None, resume: dict | None = None,
         devices=None, chunk: int | None = None) -> FitResult:
     """Fit coefficients of `aircraft` to flight data.
@@ -321,6 +353,14 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
       The test runs after every iteration; the result is the point where it first held.
     - `identifiability_threshold`: largest standard error of ``theta`` (for log-scaled
       coefficients: the relative error) at which a parameter counts as identified.
+    - `unidentifiable`: ``"fix"`` (default) or ``"report"``. With ``"fix"``, a parameter the
+      data cannot determine is held at its prior value (the prior's mean if its
+      :class:`Param` has one, else the starting aircraft's value) and the others are fitted
+      again: after each fit the worst-determined parameter above the threshold is fixed,
+      one at a time, until every free parameter is identified; each refit gets up to
+      `steps` iterations more. The fixed ones are in the result's `fixed`, with the
+      standard error they had when last free. With ``"report"`` they are only flagged
+      (they may then drift to values with no physical meaning).
     - `callback`: called as ``callback(iteration, loss, grad_norm)`` after each compiled
       call.
     - `iterations_per_call`: iterations run by one compiled call (between callbacks and
@@ -343,7 +383,8 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
 
     **Returns:** a :class:`FitResult`. A diverging fit (non-finite loss) stops and keeps
     the best parameters so far; parameters not identifiable from the data raise an
-    :class:`IdentifiabilityWarning` and are flagged in the result.
+    :class:`IdentifiabilityWarning` and are flagged in the result (and fixed, see
+    `unidentifiable`).
     """
     if chunk is not None:
         warnings.warn("fit(chunk=...) is deprecated: use iterations_per_call=",
@@ -352,6 +393,8 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
     chunk = iterations_per_call
     if not isinstance(chunk, int) or isinstance(chunk, bool) or chunk < 1:
         raise InputError(f"iterations_per_call: must be a positive integer, got {chunk!r}")
+    if unidentifiable not in ("fix", "report"):
+        raise InputError(f"unidentifiable: must be 'fix' or 'report', got {unidentifiable!r}")
     problem = make_problem(aircraft, data, fit, method=method, dt=dt,
                            segment_seconds=segment_seconds, weights=weights)
     if devices is not None:
@@ -360,125 +403,84 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
     model = problem._replace(arrays=None)  # hashable: the key of the compiled programs
     theta = space.initial() if theta0 is None else jnp.asarray(theta0)
     local = problem.initial_locals()
-    n_res = problem.n_residuals
-    status, message = "max_iterations", ""
-    info = None  # information matrix and residual sum of squares at `best`
+    dtype = theta.dtype
+    n_par = space.size
+    lm = optimizer == "lm"
+    steps = DEFAULT_STEPS["lm" if lm else "adam"] if steps is None else steps
+    # The fit runs in phases: a phase fits the free parameters (`free` = 1) for up to
+    # `steps` iterations; with unidentifiable="fix", the worst-determined parameter is then
+    # held at its prior and the next phase starts where the last one ended.
+    prior = _prior_theta(space)
+    free = np.ones(n_par)
+    se_fixed = np.full(n_par, np.nan)  # the standard error a fixed parameter had when free
     history: list[float] = []
-    if optimizer == "lm":
-        steps = DEFAULT_STEPS["lm"] if steps is None else steps
-        run = _lm_program(model, chunk, tol)
-        lam = jnp.asarray(1e-3, theta.dtype)
-        done = 0
-        if resume is not None:  # --- resume (flightjax.checkpoint) ---
-            r = _restored(resume, theta=theta, local=local, lam=lam, best_theta=theta,
-                          best_local=local)
-            theta, local, lam = r["theta"], r["local"], r["lam"]
-            done, history = int(resume["iteration"]), list(resume["history"])
-            best = (float(resume["best_loss"]), r["best_theta"], r["best_local"])
-        while done < steps:
-            theta_new, local_new, lam, losses, info = run(theta, local, lam, problem.arrays)
-            if not history:
-                history.append(float(info["loss0"]) / n_res)
-                best = (history[0], theta, local)
-                if not math.isfinite(history[0]):
-                    raise InputError("fit: the loss is not finite at the starting point; "
-                                     "check the data against the aircraft (units, frames, "
-                                     "controls)")
-            flags = np.asarray(info["converged"])
-            # iterations up to the first where the convergence test held (the compiled
-            # iteration leaves the point unchanged after it)
-            n_new = int(np.argmax(flags)) + 1 if flags.any() else chunk
-            losses = [float(x) / n_res for x in np.asarray(losses)[:n_new]]
-            done += n_new
-            if not all(math.isfinite(x) for x in losses):
-                status, message = "diverged", f"loss became non-finite at iteration {done}"
-                info = None
-                break
-            clipped = space.clip(theta_new)
-            info = info if bool(jnp.all(clipped == theta_new)) else None
-            theta, local = clipped, local_new
-            history += losses
-            if history[-1] < best[0]:
-                best = (history[-1], theta, local)
-            if callback is not None:
-                callback(done, history[-1], float(info["grad_norm"]) / n_res
-                         if info is not None else float("nan"))
-            if flags.any() and info is not None:
-                status = "converged"
-                break
-            if checkpoint is not None and done < steps:  # --- checkpoint ---
-                checkpoint({"iteration": done, "history": history, "best_loss": best[0],
-                            "trees": {"theta": theta, "local": local, "lam": lam,
-                                      "best_theta": best[1], "best_local": best[2]}})
-    else:
-        steps = DEFAULT_STEPS["adam"] if steps is None else steps
-        opt = _default_adam() if optimizer == "adam" else optimizer
-        params = (theta, local)
-        state = opt.init(params)
-        try:
-            run = _adam_program(model, opt, chunk, tol)
-        except TypeError:  # an optimizer that cannot be hashed: compiled for this fit only
-            run = _adam_program.__wrapped__(model, opt, chunk, tol)
-        dtype = theta.dtype
-        g0 = jnp.asarray(jnp.inf, dtype)
-        best_tree = (jnp.asarray(jnp.inf, dtype), params)
-        done = 0  # updates applied; history[k] is the loss after k of them
-        if resume is not None:  # --- resume (flightjax.checkpoint) ---
-            r = _restored(resume, params=params, opt_state=state, best=best_tree, g0=g0)
-            params, state, g0, best_tree = r["params"], r["opt_state"], r["g0"], r["best"]
-            done, history = int(resume["iteration"]), list(resume["history"])
-        while done < steps:
-            prev = jnp.asarray(history[-1] if history else jnp.inf, dtype)
-            params_new, state, best_tree, losses, gn, flags = run(params, state, prev, g0,
-                                                                  best_tree, problem.arrays)
-            flags = np.asarray(flags)
-            n_new = int(np.argmax(flags)) + 1 if flags.any() else chunk
-            losses = [float(x) for x in np.asarray(losses)[:n_new]]
-            if not history:
-                if not math.isfinite(losses[0]):
-                    raise InputError("fit: the loss is not finite at the starting point; "
-                                     "check the data against the aircraft (units, frames, "
-                                     "controls)")
-                g0 = jnp.asarray(np.asarray(gn)[0], dtype)
-            finite = [math.isfinite(x) for x in losses]
-            history += [x for x, ok in zip(losses, finite, strict=True) if ok]
-            if not all(finite) or not all(np.all(np.isfinite(np.asarray(x)))
-                                          for x in jax.tree.leaves(params_new)):
-                done += n_new
-                status, message = "diverged", f"loss became non-finite at iteration {done}"
-                break
-            params = (space.clip(params_new[0]), params_new[1])
-            done += n_new - 1 if flags.any() else n_new
-            if callback is not None:
-                callback(done, history[-1], float(np.asarray(gn)[n_new - 1]))
-            if flags.any():  # the parameters are those of history[-1]
-                status = "converged"
-                break
-            if checkpoint is not None and done < steps:  # --- checkpoint ---
-                checkpoint({"iteration": done, "history": history,
-                            "best_loss": float(best_tree[0]),
-                            "trees": {"params": params, "opt_state": state, "g0": g0,
-                                      "best": best_tree}})
-        if status == "max_iterations":  # the loss after the last update
-            last = float(_loss_program(model)(*params, problem.arrays))
-            if math.isfinite(last):
-                history.append(last)
-                if last < float(best_tree[0]):
-                    best_tree = (jnp.asarray(last, dtype), params)
-        best = (float(best_tree[0]), *best_tree[1])
-    _, theta, local = best
+    done = phase_start = 0
+    state = None  # the optimizer's own state within the phase
+    if resume is not None:  # --- resume (flightjax.checkpoint) ---
+        trees = resume.get("trees", {})
+        from .checkpoint import restore_like
+
+        if "phase" not in trees:
+            from .checkpoint import CheckpointError
+
+            raise CheckpointError(f"resume: the saved fit has {sorted(trees)}, this fit "
+                                  "needs its phase (saved by another flightjax version?)")
+        ph = restore_like({"free": jnp.asarray(free, dtype), "se_fixed": jnp.asarray(
+            se_fixed, dtype), "start": jnp.asarray(0)}, trees["phase"], "phase")
+        free, se_fixed = np.asarray(ph["free"], float), np.asarray(ph["se_fixed"], float)
+        phase_start = int(ph["start"])
+        done, history = int(resume["iteration"]), list(resume["history"])
+        state = resume
+    theta = space.clip(jnp.where(jnp.asarray(free) > 0, theta, prior))
+    while True:
+        phase = {"free": jnp.asarray(free, dtype), "se_fixed": jnp.asarray(se_fixed, dtype),
+                 "start": jnp.asarray(phase_start)}
+
+        def save(st, phase=phase):
+            st["trees"]["phase"] = phase
+            checkpoint(st)
+
+        run_phase = _lm_phase if lm else _adam_phase
+        out = run_phase(problem, model, theta, local, history, done, phase_start + steps,
+                        free, chunk=chunk, tol=tol, optimizer=optimizer,
+                        callback=callback, checkpoint=save if checkpoint is not None else None,
+                        resume=state)
+        state = None
+        theta, local, history, done = out["theta"], out["local"], out["history"], out["done"]
+        status, message, info = out["status"], out["message"], out["info"]
+        if info is None:  # a zero-iteration call gives the information matrix at the result
+            _, _, _, _, info = _lm_program(model, 0, tol)(
+                theta, local, jnp.asarray(1e-3, dtype), problem.arrays, jnp.asarray(free, dtype),
+            *space.theta_bounds())
+        cov = covariance(problem, **info)
+        se_theta = np.sqrt(np.maximum(np.diag(cov), 0.0))
+        se_theta = np.where(free > 0, se_theta, se_fixed)
+        worst = [i for i in np.argsort(-se_theta) if free[i] > 0
+                 and not se_theta[i] < identifiability_threshold]
+        if (unidentifiable != "fix" or not worst or status == "diverged"
+                or np.sum(free) <= 1):
+            break
+        i = int(worst[0])  # hold the worst-determined parameter at its prior; fit again
+        free[i], se_fixed[i] = 0.0, se_theta[i]
+        theta = theta.at[i].set(prior[i])
+        phase_start = done
     if status == "diverged":
         message += "; keeping the best parameters so far"
     elif status == "converged":
         message = f"converged after {len(history) - 1} iterations"
     else:
         message = f"stopped after {len(history) - 1} iterations (steps limit)"
-    if info is None:  # a zero-iteration call gives the information matrix at the result
-        _, _, _, _, info = _lm_program(model, 0, tol)(theta, local, jnp.asarray(1e-3, theta.dtype),
-                                                 problem.arrays)
-    cov = covariance(problem, **info)
-    se_theta = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    corr = cov / np.outer(se_theta, se_theta)
+    fixed = [space.names[i] for i in range(n_par) if free[i] == 0]
+    if fixed:
+        message += f"; held at their prior (not identifiable): {', '.join(fixed)}"
+    free_idx = free > 0
+    corr = np.full((n_par, n_par), np.nan)
+    sub = cov[np.ix_(free_idx, free_idx)]
+    d = np.sqrt(np.maximum(np.diag(sub), 0.0))
+    corr[np.ix_(free_idx, free_idx)] = sub / np.outer(d, d)
+    if not free_idx.all():  # the correlations of a fixed parameter: when it was last free
+        corr[~free_idx, :] = corr[:, ~free_idx] = np.nan
+        corr[~free_idx, ~free_idx] = 1.0
     ident = se_theta < identifiability_threshold
     values = space.values(theta)
     se_values = np.abs(space.value_jacobian(theta)) * se_theta
@@ -486,9 +488,154 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
     for i, name in enumerate(space.names):
         if not ident[i]:
             notes.append(f"{name} is not identifiable from this data (standard error of the "
-                         f"fitted parameter {se_theta[i]:.3g} > {identifiability_threshold})")
+                         f"fitted parameter {se_theta[i]:.3g} > {identifiability_threshold})"
+                         + ("; held at its prior value" if free[i] == 0 else ""))
     for n in notes:
         warnings.warn(n, IdentifiabilityWarning, stacklevel=2)
     return FitResult(space.apply(theta), np.asarray(theta), list(space.names),
                      space.values(space.initial()), values, se_values, corr, ident,
-                     history, status, message, notes)
+                     history, status, message, notes, fixed)
+
+
+def _prior_theta(space) -> jax.Array:
+    """``(p,)`` the `theta` of each parameter's prior value: its :class:`Param`'s prior mean,
+    else 0 (the starting aircraft's value)."""
+    nominal = space.values(np.zeros(space.size))
+    out = np.zeros(space.size)
+    for i, p in enumerate(space.params):
+        if p.prior is None:
+            continue
+        mean, tr = float(p.prior[0]), space.transforms[i]
+        if tr == "log":
+            out[i] = np.log(mean / nominal[i]) if mean > 0 and nominal[i] > 0 else 0.0
+        elif tr == "offset":
+            out[i] = mean - nominal[i]
+        else:  # logit
+            logit = lambda v: np.log(v / (1 - v))  # noqa: E731
+            out[i] = logit(mean) - logit(nominal[i]) if 0 < mean < 1 else 0.0
+    return jnp.asarray(out, dtype=jnp.result_type(float))
+
+
+def _lm_phase(problem, model, theta, local, history, done, stop, free, *, chunk, tol,
+              optimizer, callback, checkpoint, resume):
+    """Levenberg-Marquardt iterations of :func:`fit` from iteration `done` to at most
+    `stop` (its chunked loop, checkpoints and resume); the best point is returned."""
+    del optimizer
+    space, n_res = problem.space, problem.n_residuals
+    run = _lm_program(model, chunk, tol)
+    free = jnp.asarray(free, theta.dtype)
+    lo, hi = space.theta_bounds()
+    lam = jnp.asarray(1e-3, theta.dtype)
+    history = list(history)
+    status, message, info = "max_iterations", "", None
+    best = None  # (loss, theta, local) of the lowest loss of this phase
+    if resume is not None:
+        r = _restored(resume, theta=theta, local=local, lam=lam, best_theta=theta,
+                      best_local=local)
+        theta, local, lam = r["theta"], r["local"], r["lam"]
+        best = (float(resume["best_loss"]), r["best_theta"], r["best_local"])
+    while done < stop:
+        theta_new, local_new, lam, losses, info = run(theta, local, lam, problem.arrays, free,
+                                                      lo, hi)
+        if best is None:  # a phase's start: its loss opens the phase's history
+            history.append(float(info["loss0"]) / n_res)
+            if not math.isfinite(history[-1]):
+                raise InputError("fit: the loss is not finite at the starting point; "
+                                 "check the data against the aircraft (units, frames, "
+                                 "controls)")
+            best = (history[-1], theta, local)
+        flags = np.asarray(info["converged"])
+        # iterations up to the first where the convergence test held (the compiled
+        # iteration leaves the point unchanged after it)
+        n_new = int(np.argmax(flags)) + 1 if flags.any() else chunk
+        losses = [float(x) / n_res for x in np.asarray(losses)[:n_new]]
+        done += n_new
+        if not all(math.isfinite(x) for x in losses):
+            status, message = "diverged", f"loss became non-finite at iteration {done}"
+            info = None
+            break
+        theta, local = theta_new, local_new  # inside the bounds (projected candidates)
+        history += losses
+        if history[-1] < best[0]:
+            best = (history[-1], theta, local)
+        if callback is not None:
+            callback(done, history[-1], float(info["grad_norm"]) / n_res
+                     if info is not None else float("nan"))
+        if flags.any() and info is not None:
+            status = "converged"
+            break
+        if checkpoint is not None and done < stop:  # --- checkpoint ---
+            checkpoint({"iteration": done, "history": history, "best_loss": best[0],
+                        "trees": {"theta": theta, "local": local, "lam": lam,
+                                  "best_theta": best[1], "best_local": best[2]}})
+    if best is not None and best[1] is not theta:
+        info = None  # the information matrix is evaluated at the best point
+    _, theta, local = best if best is not None else (None, theta, local)
+    return {"theta": theta, "local": local, "history": history, "done": done,
+            "status": status, "message": message, "info": info}
+
+
+def _adam_phase(problem, model, theta, local, history, done, stop, free, *, chunk, tol,
+                optimizer, callback, checkpoint, resume):
+    """Optax iterations of :func:`fit` from iteration `done` to at most `stop`."""
+    space = problem.space
+    opt = _default_adam() if optimizer == "adam" else optimizer
+    params = (theta, local)
+    state = opt.init(params)
+    try:
+        run = _adam_program(model, opt, chunk, tol)
+    except TypeError:  # an optimizer that cannot be hashed: compiled for this fit only
+        run = _adam_program.__wrapped__(model, opt, chunk, tol)
+    dtype = theta.dtype
+    free = jnp.asarray(free, dtype)
+    g0 = jnp.asarray(jnp.inf, dtype)
+    history = list(history)
+    best_tree = (jnp.asarray(jnp.inf, dtype), params)
+    status, message = "max_iterations", ""
+    if resume is not None:  # --- resume (flightjax.checkpoint) ---
+        r = _restored(resume, params=params, opt_state=state, best=best_tree, g0=g0)
+        params, state, g0, best_tree = r["params"], r["opt_state"], r["g0"], r["best"]
+    first = resume is None  # a phase's first call: its first loss is the phase's start
+    while done < stop:
+        prev = jnp.asarray(jnp.inf if first else history[-1], dtype)
+        params_new, state, best_tree, losses, gn, flags = run(params, state, prev, g0,
+                                                              best_tree, problem.arrays, free)
+        flags = np.asarray(flags)
+        n_new = int(np.argmax(flags)) + 1 if flags.any() else chunk
+        losses = [float(x) for x in np.asarray(losses)[:n_new]]
+        if first:
+            if not math.isfinite(losses[0]):
+                raise InputError("fit: the loss is not finite at the starting point; "
+                                 "check the data against the aircraft (units, frames, "
+                                 "controls)")
+            first = False
+        if not jnp.isfinite(g0):
+            g0 = jnp.asarray(np.asarray(gn)[0], dtype)
+        finite = [math.isfinite(x) for x in losses]
+        history += [x for x, ok in zip(losses, finite, strict=True) if ok]
+        if not all(finite) or not all(np.all(np.isfinite(np.asarray(x)))
+                                      for x in jax.tree.leaves(params_new)):
+            done += n_new
+            status, message = "diverged", f"loss became non-finite at iteration {done}"
+            break
+        params = (space.clip(params_new[0]), params_new[1])
+        done += n_new - 1 if flags.any() else n_new
+        if callback is not None:
+            callback(done, history[-1], float(np.asarray(gn)[n_new - 1]))
+        if flags.any():  # the parameters are those of history[-1]
+            status = "converged"
+            break
+        if checkpoint is not None and done < stop:  # --- checkpoint ---
+            checkpoint({"iteration": done, "history": history,
+                        "best_loss": float(best_tree[0]),
+                        "trees": {"params": params, "opt_state": state, "g0": g0,
+                                  "best": best_tree}})
+    if status == "max_iterations":  # the loss after the last update
+        last = float(_loss_program(model)(*params, problem.arrays))
+        if math.isfinite(last):
+            history.append(last)
+            if last < float(best_tree[0]):
+                best_tree = (jnp.asarray(last, dtype), params)
+    theta, local = best_tree[1]
+    return {"theta": theta, "local": local, "history": history, "done": done,
+            "status": status, "message": message, "info": None}

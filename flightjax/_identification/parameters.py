@@ -226,8 +226,10 @@ class ParameterSpace:
                 out.append((val - mean) / std)
         return jnp.stack(out) if out else jnp.zeros(0, dtype=jnp.result_type(float))
 
-    def clip(self, theta):
-        """Project `theta` into the parameters' bounds (on the values)."""
+    def theta_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(lo, hi)``, each ``(p,)``: the parameters' bounds (on the values) in `theta`
+        (-inf/inf where a parameter has none; logit parameters are bounded by their
+        transform)."""
         lo = np.full(self.size, -np.inf)
         hi = np.full(self.size, np.inf)
         nominal = self.values(np.zeros(self.size))
@@ -240,6 +242,11 @@ class ParameterSpace:
                 lo[i], hi[i] = np.log(max(a, 1e-300) / nominal[i]), np.log(b / nominal[i])
             elif tr == "offset":
                 lo[i], hi[i] = a - nominal[i], b - nominal[i]
+        return lo, hi
+
+    def clip(self, theta):
+        """Project `theta` into the parameters' bounds (on the values)."""
+        lo, hi = self.theta_bounds()
         return jnp.clip(theta, lo, hi)
 
 
