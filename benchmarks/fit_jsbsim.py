@@ -7,9 +7,9 @@
 
 Training data: JSBSim's c172p trimmed straight and level at four conditions inside
 40-65 m/s and 300-2000 m (flaps up), each flown through a training manoeuvre (elevator
-3-2-1-1s and doublets, aileron and rudder doublets, throttle steps), 40 s recorded at
+3-2-1-1s and doublets, aileron and rudder doublets, throttle steps), 30 s recorded at
 120 Hz and resampled to the 50 Hz simulation step. Held out: four other conditions in the
-same range, flown through manoeuvres that are not in the training data (elevator doublets,
+same range, 40 s each, flown through manoeuvres that are not in the training data (elevator doublets,
 aileron 3-2-1-1s, rudder 3-2-1-1s, throttle reductions and increases). Each fit is output
 error with 2 s multiple-shooting segments (every flight, each with its own trim), solved by
 Levenberg-Marquardt to convergence; a parameter the data cannot determine is held at its
@@ -42,16 +42,16 @@ import flightjax as fj  # noqa: E402
 from flightjax import manoeuvres as mn  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-DT, SEGMENT, SECONDS = 0.02, 2.0, 40.0
+DT, SEGMENT, SECONDS, TRAIN_SECONDS = 0.02, 2.0, 40.0, 30.0
 GOAL_20S = {"airspeed": 1.0, "altitude": 10.0, "pitch": 1.0, "roll": 3.0}
 UNITS = {"airspeed": "m/s", "altitude": "m", "pitch": "deg", "roll": "deg"}
 
-TRAIN_A = (mn.input_3211("elevator", 0.1, 2.0, 1.0) + mn.doublet("aileron", 0.15, 12.0, 2.0)
-           + mn.doublet("rudder", 0.2, 18.0, 2.0) + mn.throttle_step(0.2, 25.0)
-           + mn.doublet("elevator", -0.08, 32.0, 2.0))
-TRAIN_B = (mn.doublet("elevator", -0.1, 2.0, 1.5) + mn.doublet("rudder", -0.15, 8.0, 1.5)
-           + mn.doublet("aileron", -0.12, 14.0, 1.5) + mn.throttle_step(-0.2, 22.0)
-           + mn.input_3211("elevator", -0.06, 30.0, 0.8))
+TRAIN_A = (mn.input_3211("elevator", 0.1, 1.0, 1.0) + mn.doublet("aileron", 0.15, 9.0, 2.0)
+           + mn.doublet("rudder", 0.2, 14.0, 2.0) + mn.throttle_step(0.2, 19.0)
+           + mn.doublet("elevator", -0.08, 24.0, 1.5))
+TRAIN_B = (mn.doublet("elevator", -0.1, 1.0, 1.5) + mn.doublet("rudder", -0.15, 6.0, 1.5)
+           + mn.doublet("aileron", -0.12, 11.0, 1.5) + mn.throttle_step(-0.2, 16.0)
+           + mn.input_3211("elevator", -0.06, 22.0, 0.8))
 HELD_C = (mn.doublet("elevator", 0.12, 2.0, 3.0) + mn.input_3211("aileron", 0.1, 9.0, 0.8)
           + mn.throttle_step(-0.25, 18.0) + mn.doublet("rudder", -0.15, 26.0, 3.0))
 HELD_D = (mn.input_3211("rudder", 0.12, 2.0, 0.7) + mn.input_3211("elevator", -0.08, 10.0, 0.7)
@@ -68,19 +68,21 @@ HELD_OUT = [(40.0, 1500.0, "held C", HELD_C), (47.0, 300.0, "held D", HELD_D),
 #: value (BOUND_FACTOR): a drag area or a lift slope outside that is not the same aircraft.
 GROUPS = [
     ("lift, drag and thrust", ["wing*.c0", "wing*.cz", "wing*.cz0", "fuselage.c0",
-                               "landing_gear.c0", "prop.J0", "prop.F0"]),
+                               "landing_gear.c0", "prop.J0", "prop.F0",
+                               "prop.engine.power_sl"]),
     ("pitch: tail and elevator", ["htail*.cz", "htail*.cz0", "htail*.control_gain[0]"]),
     ("lateral-directional: fin, aileron, rudder", ["fin*.cz", "fin*.cz0",
                                                    "wing*.control_gain[1]",
                                                    "fin*.control_gain[2]"]),
-    ("power and the propeller's torque", ["prop.engine.power_sl", "prop.radius"]),
 ]
 BOUND_FACTOR = 5.0
-STEPS, TOL = 80, 1e-7
+#: Iterations per fit (and per refit after holding a parameter at its prior) and the
+#: relative tolerance of the convergence test (the loss's and the step's stall).
+STEPS, TOL = 40, 1e-5
 
 
-def record(conditions):
-    return [fj.jsbsim.record("c172p", m, seconds=SECONDS, airspeed_mps=v, altitude_m=h)
+def record(conditions, seconds):
+    return [fj.jsbsim.record("c172p", m, seconds=seconds, airspeed_mps=v, altitude_m=h)
             for v, h, _, m in conditions]
 
 
@@ -98,9 +100,9 @@ def bounded(config, patterns):
     out = []
     for p in patterns:
         space = fj.ParameterSpace(config, [p])
-        if space.transforms[0] == "log":
-            v = abs(float(space.values(np.zeros(1))[0]))
-            out.append(fj.Param(p, bounds=(v / BOUND_FACTOR, v * BOUND_FACTOR)))
+        if space.transforms[0] == "log":  # (a negative control gain: bounds negative)
+            v = float(space.values(np.zeros(1))[0])
+            out.append(fj.Param(p, bounds=tuple(sorted((v / BOUND_FACTOR, v * BOUND_FACTOR)))))
         else:
             out.append(fj.Param(p))
     return out
@@ -132,13 +134,13 @@ def fmt(x, digits=3):
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true",
-                    help="two parameter groups and 30 iterations (a check, not the figures)")
+                    help="two parameter groups and 10 iterations (a check, not the figures)")
     args = ap.parse_args()
     groups = GROUPS[:2] if args.quick else GROUPS
-    steps = 30 if args.quick else STEPS
+    steps = 10 if args.quick else STEPS
     cfg = fj.load_aircraft(ROOT / "configs" / "c172.toml")
     t0 = time.perf_counter()
-    train, held = record(TRAIN), record(HELD_OUT)
+    train, held = record(TRAIN, TRAIN_SECONDS), record(HELD_OUT, SECONDS)
     t_rec = time.perf_counter() - t0
     before = {"train": errors(cfg.aircraft, train), "held": errors(cfg.aircraft, held)}
     aircraft, selected, stages, results = cfg.aircraft, [], [], []

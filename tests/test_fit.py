@@ -203,6 +203,23 @@ def test_a_parameter_the_data_cannot_see_is_held_at_its_prior(c172, stall_data):
         fit(ac, short, sel, method="equation_error", unidentifiable="drop")
 
 
+def test_bounds_hold_inside_the_iteration(c172, stall_data):
+    """A bound below the truth: the fit ends on it, and no iteration raises the loss (the
+    candidates are projected before they are evaluated, not clipped afterwards)."""
+    ac, _ = c172
+    short = stall_data.crop(0.0, 4.0)
+    v = float(ParameterSpace(ac, ["wing*.c0"]).values(np.zeros(1))[0])
+    res = fit(ac, short, [Param("wing*.c0", bounds=(1.1 * v, 2.0 * v))], method="equation_error",
+              theta0=np.log([1.5]), weights=WEIGHTS, steps=15, iterations_per_call=3)
+    assert res.values[0] == pytest.approx(1.1 * v, rel=1e-12)
+    assert all(b <= a for a, b in zip(res.loss_history, res.loss_history[1:]))
+    assert "steps limit" in res.message or res.status == "converged"
+    gain = ParameterSpace(ac, ["htail*.control_gain[0]"]).values(np.zeros(1))[0]
+    assert gain < 0  # a scale factor keeps the sign: bounds of the other sign are an error
+    with pytest.raises(fj.InputError, match="do not include a positive multiple"):
+        ParameterSpace(ac, [Param("htail*.control_gain[0]", bounds=(0.1, 1.0))]).theta_bounds()
+
+
 def test_the_prior_value_of_each_transform(c172):
     from flightjax._identification.fit import _prior_theta
 

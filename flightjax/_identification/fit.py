@@ -468,8 +468,14 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
         message += "; keeping the best parameters so far"
     elif status == "converged":
         message = f"converged after {len(history) - 1} iterations"
-    else:
-        message = f"stopped after {len(history) - 1} iterations (steps limit)"
+    else:  # say how far from converged: the loss's fall over the last iterations
+        message = f"stopped after {len(history) - 1} iterations (steps limit"
+        k = min(10, len(history) - 1)
+        if k > 0 and history[-1] > 0:
+            message += (f"; the loss fell by {(history[-1 - k] - history[-1]) / history[-1]:.2g}"
+                        f" of itself over the last {k})")
+        else:
+            message += ")"
     fixed = [space.names[i] for i in range(n_par) if free[i] == 0]
     if fixed:
         message += f"; held at their prior (not identifiable): {', '.join(fixed)}"

@@ -238,8 +238,13 @@ class ParameterSpace:
                 continue
             a, b = p.bounds
             tr = self.transforms[i]
-            if tr == "log":
-                lo[i], hi[i] = np.log(max(a, 1e-300) / nominal[i]), np.log(b / nominal[i])
+            if tr == "log":  # a scale factor: the bounds' ratios to the value
+                r = sorted((a / nominal[i], b / nominal[i])) if nominal[i] != 0 else (0, 0)
+                if not r[1] > 0:
+                    raise InputError(f"fit: bounds {p.bounds} of {p.pattern!r} do not include "
+                                     f"a positive multiple of its value {nominal[i]:g} (a "
+                                     "scale factor keeps the sign)")
+                lo[i], hi[i] = np.log(max(r[0], 1e-300)), np.log(r[1])
             elif tr == "offset":
                 lo[i], hi[i] = a - nominal[i], b - nominal[i]
         return lo, hi
