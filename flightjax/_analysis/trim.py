@@ -131,6 +131,14 @@ def _initial_guess(aircraft: Aircraft, dtype, glide: bool):
     return z.at[0].set(0.05).at[2].set(-0.05 if glide else 0.5)
 
 
+#: The trim's damping factors (down after a better step, up after a worse one): the
+#: unknowns are scaled to order one and the residuals vanish at the solution, so the
+#: iteration is best near Gauss-Newton; (10, 10) takes 79 iterations for the 18 trims of
+#: the C172-like and UAV configs at three speeds and altitudes each, the shared default
+#: (3, 4) 123.
+_DAMPING = (10.0, 10.0)
+
+
 def trim_solve(aircraft: Aircraft, airspeed, altitude, climb_angle=0.0, heading=0.0,
                controls: Controls | None = None, *, tol: float = 1e-10,
                max_iter: int = 100, z0=None, glide: bool = False) -> TrimResult:
@@ -180,13 +188,14 @@ def trim_solve(aircraft: Aircraft, airspeed, altitude, climb_angle=0.0, heading=
 
     def body(c):
         carry, k = c
-        return _lm.iterate(carry, evaluate, linear, rtol, rtol), k + 1
+        return _lm.iterate(carry, evaluate, linear, rtol, rtol, damping=_DAMPING), k + 1
 
     z_init = jax.lax.stop_gradient(z_init)
     n = z_init.shape[0]
     carry = _lm.start(z_init, 1e-3, (jnp.eye(n, dtype=dtype), jnp.zeros(n, dtype),
                                      jnp.full(n, jnp.inf, dtype), jnp.zeros((n, n), dtype)))
-    carry = _lm.iterate(carry, evaluate, linear, rtol, rtol)  # evaluates the start
+    carry = _lm.iterate(carry, evaluate, linear, rtol, rtol,  # evaluates the start
+                        damping=_DAMPING)
     carry, iters = jax.lax.while_loop(cond, body, (carry, jnp.asarray(0)))
     z_star = carry.x
     z_star = jax.lax.stop_gradient(z_star)

@@ -12,7 +12,8 @@ as two pieces:
   ``d^T D d``, and the gradient.
 
 :func:`iterate` is one iteration: propose the damped step, evaluate the candidate, keep it
-if the loss fell (``lam / 3``) or keep the point (``lam * 4``), and test convergence
+if the loss fell (``lam / 3``) or keep the point (``lam * 4``; the factors are an argument),
+and test convergence
 (docs/model.md, "Solvers"):
 
 - the loss and the step have **stalled**: the larger of the actual decrease and the
@@ -124,7 +125,8 @@ def _inf_norm(tree):
 
 
 def iterate(carry: LMCarry, evaluate, linear: NormalEquations, rtol, gtol,
-            project=None, measured=None, prescribed=None) -> LMCarry:
+            project=None, measured=None, prescribed=None,
+            damping=(3.0, 4.0)) -> LMCarry:
     """One Levenberg-Marquardt iteration (see the module docstring).
 
     **Arguments:**
@@ -143,6 +145,10 @@ def iterate(carry: LMCarry, evaluate, linear: NormalEquations, rtol, gtol,
       (a start-up phase of problem-specific steps, e.g. the YASim solver's factor
       corrections, sharing the one evaluation per iteration); no convergence is declared
       on such a step and the damping is left as it is.
+    - `damping`: ``(down, up)``: the damping is divided by `down` after a step that lowered
+      the loss and multiplied by `up` after one that did not (default ``(3, 4)``; a
+      well-scaled root-finding problem such as the trim takes ``(10, 10)``: it reaches the
+      Gauss-Newton steps, and their quadratic convergence, sooner).
 
     **Returns:** the next carry. An iteration from a converged carry returns it unchanged.
     """
@@ -162,8 +168,9 @@ def iterate(carry: LMCarry, evaluate, linear: NormalEquations, rtol, gtol,
     x_next = jax.tree.map(pick, cand, x)
     ne_next = jax.tree.map(pick, ne_new, ne)
     loss_next = pick(loss_new, loss)
-    lam_next = jnp.where(first, lam, jnp.where(better, jnp.maximum(lam / 3.0, LAM_MIN),
-                                                jnp.minimum(lam * 4.0, LAM_MAX)))
+    down, up = damping
+    lam_next = jnp.where(first, lam, jnp.where(better, jnp.maximum(lam / down, LAM_MIN),
+                                                jnp.minimum(lam * up, LAM_MAX)))
     # convergence (module docstring): predicted decrease of the proposed step, actual
     # decrease of the taken one, proposed step size, gradient cosine at the new point
     predicted = 0.5 * linear.quad(ne, d) + lam * linear.damp_quad(ne, d)
