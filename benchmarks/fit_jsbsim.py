@@ -11,10 +11,11 @@ Training data: JSBSim's c172p trimmed straight and level at four conditions insi
 120 Hz and resampled to the 50 Hz simulation step. Held out: four other conditions in the
 same range, 40 s each, flown through manoeuvres that are not in the training data (elevator doublets,
 aileron 3-2-1-1s, rudder 3-2-1-1s, throttle reductions and increases). Each fit is output
-error with 2 s multiple-shooting segments (every flight, each with its own trim), solved by
+error with 10 s multiple-shooting segments (every flight, each with its own trim), solved by
 Levenberg-Marquardt to convergence; a parameter the data cannot determine is held at its
-prior (`fit(unidentifiable="fix")`). The parameter groups are added one at a time, each fit
-starting from the previous one's result, and the held-out error is reported after each.
+prior (`fit(unidentifiable="fix")`) and stays there in the later fits. The parameter
+groups are added one at a time, each fit starting from the previous one's result, and the
+held-out error is reported after each.
 
 The prediction errors are RMS errors of open-loop predictions from the measured state
 with the measured controls (`fj.prediction_error`): over 20 s (each 40 s flight as two
@@ -42,7 +43,10 @@ import flightjax as fj  # noqa: E402
 from flightjax import manoeuvres as mn  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-DT, SEGMENT, SECONDS, TRAIN_SECONDS = 0.02, 2.0, 40.0, 30.0
+#: The segments are 10 s: 2 s segments fit the short-period and roll dynamics but leave the
+#: trim and the slow modes unseen (held-out 20 s errors of ~10 m/s and ~100 m after the
+#: first two groups, `--segment 2`); 15 s gave the same errors as 10 s.
+DT, SEGMENT, SECONDS, TRAIN_SECONDS = 0.02, 10.0, 40.0, 30.0
 GOAL_20S = {"airspeed": 1.0, "altitude": 10.0, "pitch": 1.0, "roll": 3.0}
 UNITS = {"airspeed": "m/s", "altitude": "m", "pitch": "deg", "roll": "deg"}
 
@@ -78,7 +82,7 @@ GROUPS = [
 BOUND_FACTOR = 5.0
 #: Iterations per fit (and per refit after holding a parameter at its prior) and the
 #: relative tolerance of the convergence test (the loss's and the step's stall).
-STEPS, TOL = 40, 1e-5
+STEPS, TOL = 60, 1e-5
 
 
 def record(conditions, seconds):
@@ -127,6 +131,26 @@ def trims(aircraft, conditions, flights):
     return rows
 
 
+def equilibrium_residuals(aircraft, conditions, flights):
+    """flightjax's accelerations at JSBSim's trimmed state with JSBSim's trim controls (the
+    first sample of each recording): body-axis ``du/dt, dw/dt`` (m/s^2) and ``dp/dt,
+    dq/dt, dr/dt`` (deg/s^2). Zero where the model balances the forces JSBSim balances."""
+    import jax.numpy as jnp
+
+    mp = aircraft.mass_properties()
+    rows = []
+    for (v, h, _, _), f in zip(conditions, flights, strict=True):
+        s0 = f.initial_state()
+        c = f.controls(1)
+        c0 = jax.tree.map(lambda x: x[0] if jnp.ndim(x) else x, c)
+        d = fj.state_derivative(aircraft, mp, s0, c0, jnp.zeros(3))
+        R = fj.rotations.quat_to_matrix(s0.q_wb)
+        a_b = np.asarray(R.T @ d.v_w)
+        w = np.degrees(np.asarray(d.omega_b))
+        rows.append((v, h, [a_b[0], a_b[2], w[0], w[1], w[2]]))
+    return rows
+
+
 def fmt(x, digits=3):
     return x if isinstance(x, str) else f"{x:.{digits}g}"
 
@@ -135,9 +159,14 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true",
                     help="two parameter groups and 10 iterations (a check, not the figures)")
+    ap.add_argument("--segment", type=float, default=SEGMENT,
+                    help=f"multiple-shooting segment length, s (default {SEGMENT:g}; another "
+                    "value writes out/fit-jsbsim-segment<S>.md, not the docs)")
     args = ap.parse_args()
     groups = GROUPS[:2] if args.quick else GROUPS
     steps = 10 if args.quick else STEPS
+    segment = args.segment
+    official = not args.quick and segment == SEGMENT
     cfg = fj.load_aircraft(ROOT / "configs" / "c172.toml")
     t0 = time.perf_counter()
     train, held = record(TRAIN, TRAIN_SECONDS), record(HELD_OUT, SECONDS)
@@ -145,30 +174,34 @@ def main() -> int:
     before = {"train": errors(cfg.aircraft, train), "held": errors(cfg.aircraft, held)}
     aircraft, selected, stages, results = cfg.aircraft, [], [], []
     t0 = time.perf_counter()
+    held_at_prior: list[str] = []  # by an earlier stage: they stay at their value
     for name, patterns in groups:
-        selected = selected + patterns
+        selected = [p for p in selected + patterns if p not in held_at_prior]
         t1 = time.perf_counter()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", fj.IdentifiabilityWarning)
             res = fj.fit(aircraft, train, bounded(cfg.aircraft, selected), dt=DT,
-                         segment_seconds=SEGMENT, steps=steps, tol=TOL,
+                         segment_seconds=segment, steps=steps, tol=TOL,
                          callback=lambda i, loss, g: print(f"  {name}: iteration {i}: loss "
                                                            f"{loss:.5g}", file=sys.stderr))
         aircraft = res.aircraft
+        held_at_prior += list(res.fixed)
         e_tr, e_ho = errors(aircraft, train)[1], errors(aircraft, held)[1]
-        stages.append((name, len(selected), res, time.perf_counter() - t1, e_tr, e_ho))
+        stages.append((name, len(selected), res, time.perf_counter() - t1, e_tr, e_ho,
+                       list(held_at_prior)))
         results.append(res)
         print(f"{name}: {res.message}; held out 20 s: {e_ho[0]}", file=sys.stderr)
     t_fit = time.perf_counter() - t0
     after = {"train": errors(aircraft, train), "held": errors(aircraft, held)}
-    if not args.quick:
+    if official:
         fj.save_aircraft(aircraft, ROOT / "docs" / "c172-fitted-to-jsbsim.toml",
                          name="c172-like fitted to JSBSim c172p (4 conditions)",
                          cruise_speed=55.0, cruise_altitude=1000.0)
     doc = __doc__.strip().split("\n\n")
     lines = ["# Fitting the C172-like config to JSBSim c172p flights at several conditions", "",
              f"Measured {datetime.date.today().isoformat()} with "
-             f"`python benchmarks/fit_jsbsim.py{' --quick' if args.quick else ''}` (float64; "
+             f"`python benchmarks/fit_jsbsim.py{' --quick' if args.quick else ''}"
+             f"{f' --segment {segment:g}' if segment != SEGMENT else ''}` (float64; "
              f"recording {t_rec:.0f} s, fits {t_fit:.0f} s on 2 cores).", "",
              doc[2].replace("\n", " "), "", doc[3].replace("\n", " "), "",
              "## Held-out prediction error against the goal", ""]
@@ -194,10 +227,10 @@ def main() -> int:
 
     lines.append(f"| config (no fit) | 0 | | {four(*before['train'][1])} | "
                  f"{four(*before['held'][1])} | |")
-    for name, n, res, t, e_tr, e_ho in stages:
-        lines.append(f"| + {name} | {n} | {res.message.split(';')[0]}, loss "
+    for name, n, res, t, e_tr, e_ho, fixed in stages:
+        lines.append(f"| + {name} | {n} | {res.message.split('; held')[0]}, loss "
                      f"{res.loss_history[0]:.4g} -> {res.loss_history[-1]:.4g}, {t:.0f} s | "
-                     f"{four(*e_tr)} | {four(*e_ho)} | {', '.join(res.fixed) or 'none'} |")
+                     f"{four(*e_tr)} | {four(*e_ho)} | {', '.join(fixed) or 'none'} |")
     lines += ["", "## Per flight (after the last fit; before it in brackets)", "",
               "| flight | condition | manoeuvre | 20 s: airspeed, altitude, pitch, roll | "
               "5 s: airspeed, altitude, pitch, roll |", "|---|---|---|---|---|"]
@@ -219,18 +252,31 @@ def main() -> int:
     for v, h, js, ours in trims(aircraft, TRAIN + HELD_OUT, train + held):
         cells = " | ".join(f"{fmt(a, 3)} / {fmt(b, 3)}" for a, b in zip(js, ours, strict=True))
         lines.append(f"| {v:g} m/s, {h:g} m | {cells} |")
+    lines += ["", "## The model at JSBSim's equilibrium", "",
+              "flightjax's accelerations at JSBSim's trimmed state with JSBSim's trim "
+              "controls (the recordings' first samples), config / fitted: what is left "
+              "unbalanced drives the 20 s drift (du/dt: thrust against drag; dw/dt: lift "
+              "against weight; dp/dt, dq/dt, dr/dt: the roll, pitch and yaw moments).", "",
+              "| condition | du/dt [m/s^2] | dw/dt [m/s^2] | dp/dt [deg/s^2] | dq/dt [deg/s^2] "
+              "| dr/dt [deg/s^2] |", "|---|---|---|---|---|---|"]
+    conds, fls = TRAIN + HELD_OUT, train + held
+    for (v, h, a), (_, _, b) in zip(equilibrium_residuals(cfg.aircraft, conds, fls),
+                                    equilibrium_residuals(aircraft, conds, fls), strict=True):
+        cells = " | ".join(f"{x:.3g} / {y:.3g}" for x, y in zip(a, b, strict=True))
+        lines.append(f"| {v:g} m/s, {h:g} m | {cells} |")
     res = results[-1]
     lines += ["", "## Fitted parameters (last stage)", "", "```", res.table(), "```", ""]
     if res.warnings:
         lines += ["Warnings:", ""] + [f"- {w}" for w in res.warnings] + [""]
-    if not args.quick:
+    if official:
         lines += ["The fitted aircraft is saved as `docs/c172-fitted-to-jsbsim.toml`.", ""]
     text = "\n".join(lines)
-    out = ROOT / "docs" / "fit-jsbsim.md" if not args.quick else ROOT / "out" / "fit-jsbsim-quick.md"
+    out = (ROOT / "docs" / "fit-jsbsim.md" if official else ROOT / "out" / (
+        "fit-jsbsim-quick.md" if args.quick else f"fit-jsbsim-segment{segment:g}.md"))
     out.parent.mkdir(exist_ok=True)
     out.write_text(text)
     print(text)
-    if not args.quick:
+    if official:
         try:
             from flightjax._cli import _fit_plot
 
