@@ -320,13 +320,10 @@ def work_flops(batch):
 
     def one_step(y, one):
         prep = bk.prepare(ac, 1, False, one)
-        fr = bk.frames(prep, jnp.stack([jnp.asarray(getattr(c, k), dtype) for k in
-                                        ("elevator", "aileron", "rudder", "flaps")]))
-        ctl = tuple(jnp.asarray(getattr(c, k), dtype) for k in
-                    ("throttle", "prop_speed_target", "prop_feather"))
+        inputs = bk.frames(prep, jax.tree.map(lambda v: jnp.asarray(v, dtype), c.channels()))
 
         def f(y):
-            return bk.derivative(prep, y, ctl, jnp.zeros(3, dtype), fr)
+            return bk.derivative(prep, y, inputs, jnp.zeros(3, dtype))
 
         return bk.renormalize(rk4_step(f, y, jnp.asarray(DT, dtype)))
 
