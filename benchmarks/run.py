@@ -1015,6 +1015,9 @@ def main(argv=None):
     args = p.parse_args(argv)
     if args.worker:
         name, kw = args.worker
+        if "xla_force_host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
+            import flightjax as fj  # the default of _spawn: one CPU device per core (import
+            fj.configure_cpu_devices()  # no longer configures devices: ask for them)
         print(json.dumps(WORKERS[name](**json.loads(kw))))
         return
     q = args.quick
