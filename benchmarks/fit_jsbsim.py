@@ -9,11 +9,12 @@ Training data: JSBSim's c172p trimmed straight and level at four conditions insi
 40-65 m/s and 300-2000 m (flaps up), each flown through a training manoeuvre (elevator
 3-2-1-1s and doublets, aileron and rudder doublets, throttle steps), 30 s recorded at
 120 Hz and resampled to the 50 Hz simulation step. Held out: four other conditions in the
-same range, 40 s each, flown through manoeuvres that are not in the training data (elevator doublets,
-aileron 3-2-1-1s, rudder 3-2-1-1s, throttle reductions and increases). Each fit is output
-error with 10 s multiple-shooting segments (every flight, each with its own trim), solved by
-Levenberg-Marquardt to convergence; a parameter the data cannot determine is held at its
-prior (`fit(unidentifiable="fix")`) and stays there in the later fits. The parameter
+same range, 40 s each, flown through manoeuvres that are not in the training data
+(elevator doublets, aileron 3-2-1-1s, rudder 3-2-1-1s, throttle reductions and
+increases). Each fit is output error with 10 s multiple-shooting segments (every flight,
+each with its own trim), solved by Levenberg-Marquardt until it converges or reaches
+its iteration limit (the table says which); a parameter the data cannot determine is held at
+its prior (`fit(unidentifiable="fix")`) and stays there in the later fits. The parameter
 groups are added one at a time, each fit starting from the previous one's result, and the
 held-out error is reported after each.
 

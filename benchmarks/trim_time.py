@@ -1,7 +1,9 @@
 """Time `fj.trim` of the C172-like config in one checkout (for comparing revisions).
 
     git worktree add /tmp/old c5cc436
-    for i in 1 2 3 4 5; do python benchmarks/trim_time.py /tmp/old; python benchmarks/trim_time.py .; done
+    for i in 1 2 3 4 5; do
+        python benchmarks/trim_time.py /tmp/old; python benchmarks/trim_time.py .
+    done
 
 Imports flightjax from TREE (a checkout), trims at 55 m/s and 1000 m three times (compile,
 warm-up), then times 80 calls and prints the iterations, the best and the median. Run

@@ -379,13 +379,12 @@ def _fit_checkpoint(args):
 def _validation_table(paths, flights, before, after, horizons, dt) -> str:
     """The held-out prediction errors of `before` and `after` on `flights` (read from
     `paths`), per flight and horizon, as a text table (flightjax.prediction_error)."""
-    from ._identification.prediction import prediction_error
+    from ._identification.prediction import CHANNELS, prediction_error
     from ._validation import InputError
 
     keys = ("airspeed", "altitude", "pitch", "roll")
-    head = (f"{'held-out flight':28s} {'horizon':>8s}  " + "  ".join(
-        f"{k + (' [m/s]' if k == 'airspeed' else ' [m]' if k == 'altitude' else ' [deg]'):>19s}"
-        for k in keys))
+    head = (f"{'held-out flight':28s} {'horizon':>8s}  "
+            + "  ".join(f"{f'{k} [{CHANNELS[k][1]}]':>19s}" for k in keys))
     lines = ["held-out prediction error (RMS, open loop from the measured state with the "
              "recorded controls; before -> after the fit):", head, "-" * len(head)]
     rows = [(os.path.basename(p), [f]) for p, f in zip(paths, flights, strict=True)]

@@ -3,7 +3,6 @@
 import pathlib
 
 import equinox as eqx
-
 import numpy as np
 import pytest
 

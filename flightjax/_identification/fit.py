@@ -324,7 +324,8 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
         method: str = "output_error", optimizer: str | Any = "lm", steps: int | None = None,
         dt: float | None = None, segment_seconds: float = 2.0, weights: dict | None = None,
         tol: float | None = None, identifiability_threshold: float = 0.3,
-        unidentifiable: str = "fix", callback: Callable | None = None, iterations_per_call: int = 5, theta0=None,
+        unidentifiable: str = "fix", callback: Callable | None = None,
+        iterations_per_call: int = 5, theta0=None,
         checkpoint: Callable | None = None, resume: dict | None = None,
         devices=None, chunk: int | None = None) -> FitResult:
     """Fit coefficients of `aircraft` to flight data.
@@ -450,8 +451,8 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
         status, message, info = out["status"], out["message"], out["info"]
         if info is None:  # a zero-iteration call gives the information matrix at the result
             _, _, _, _, info = _lm_program(model, 0, tol)(
-                theta, local, jnp.asarray(1e-3, dtype), problem.arrays, jnp.asarray(free, dtype),
-            *space.theta_bounds())
+                theta, local, jnp.asarray(1e-3, dtype), problem.arrays,
+                jnp.asarray(free, dtype), *space.theta_bounds())
         cov = covariance(problem, **info)
         se_theta = np.sqrt(np.maximum(np.diag(cov), 0.0))
         se_theta = np.where(free > 0, se_theta, se_fixed)
@@ -484,9 +485,7 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
     sub = cov[np.ix_(free_idx, free_idx)]
     d = np.sqrt(np.maximum(np.diag(sub), 0.0))
     corr[np.ix_(free_idx, free_idx)] = sub / np.outer(d, d)
-    if not free_idx.all():  # the correlations of a fixed parameter: when it was last free
-        corr[~free_idx, :] = corr[:, ~free_idx] = np.nan
-        corr[~free_idx, ~free_idx] = 1.0
+    corr[~free_idx, ~free_idx] = 1.0  # a fixed parameter: NaN but its own diagonal
     ident = se_theta < identifiability_threshold
     values = space.values(theta)
     se_values = np.abs(space.value_jacobian(theta)) * se_theta
@@ -499,14 +498,14 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
     for n in notes:
         warnings.warn(n, IdentifiabilityWarning, stacklevel=2)
     return FitResult(space.apply(theta), np.asarray(theta), list(space.names),
-                     space.values(space.initial()), values, se_values, corr, ident,
+                     space.nominal_values, values, se_values, corr, ident,
                      history, status, message, notes, fixed)
 
 
 def _prior_theta(space) -> jax.Array:
     """``(p,)`` the `theta` of each parameter's prior value: its :class:`Param`'s prior mean,
     else 0 (the starting aircraft's value)."""
-    nominal = space.values(np.zeros(space.size))
+    nominal = space.nominal_values
     out = np.zeros(space.size)
     for i, p in enumerate(space.params):
         if p.prior is None:
@@ -520,6 +519,12 @@ def _prior_theta(space) -> jax.Array:
             logit = lambda v: np.log(v / (1 - v))  # noqa: E731
             out[i] = logit(mean) - logit(nominal[i]) if 0 < mean < 1 else 0.0
     return jnp.asarray(out, dtype=jnp.result_type(float))
+
+
+def _check_start(loss: float) -> None:
+    if not math.isfinite(loss):
+        raise InputError("fit: the loss is not finite at the starting point; check the "
+                         "data against the aircraft (units, frames, controls)")
 
 
 def _lm_phase(problem, model, theta, local, history, done, stop, free, *, chunk, tol,
@@ -545,10 +550,7 @@ def _lm_phase(problem, model, theta, local, history, done, stop, free, *, chunk,
                                                       lo, hi)
         if best is None:  # a phase's start: its loss opens the phase's history
             history.append(float(info["loss0"]) / n_res)
-            if not math.isfinite(history[-1]):
-                raise InputError("fit: the loss is not finite at the starting point; "
-                                 "check the data against the aircraft (units, frames, "
-                                 "controls)")
+            _check_start(history[-1])
             best = (history[-1], theta, local)
         flags = np.asarray(info["converged"])
         # iterations up to the first where the convergence test held (the compiled
@@ -565,9 +567,8 @@ def _lm_phase(problem, model, theta, local, history, done, stop, free, *, chunk,
         if history[-1] < best[0]:
             best = (history[-1], theta, local)
         if callback is not None:
-            callback(done, history[-1], float(info["grad_norm"]) / n_res
-                     if info is not None else float("nan"))
-        if flags.any() and info is not None:
+            callback(done, history[-1], float(info["grad_norm"]) / n_res)
+        if flags.any():
             status = "converged"
             break
         if checkpoint is not None and done < stop:  # --- checkpoint ---
@@ -610,10 +611,7 @@ def _adam_phase(problem, model, theta, local, history, done, stop, free, *, chun
         n_new = int(np.argmax(flags)) + 1 if flags.any() else chunk
         losses = [float(x) for x in np.asarray(losses)[:n_new]]
         if first:
-            if not math.isfinite(losses[0]):
-                raise InputError("fit: the loss is not finite at the starting point; "
-                                 "check the data against the aircraft (units, frames, "
-                                 "controls)")
+            _check_start(losses[0])
             first = False
         if not jnp.isfinite(g0):
             g0 = jnp.asarray(np.asarray(gn)[0], dtype)

@@ -18,6 +18,7 @@ positions) additively, and ``eta_c`` through a logit (it stays in (0, 1)).
 
 from __future__ import annotations
 
+import functools
 import re
 from dataclasses import dataclass
 
@@ -197,6 +198,12 @@ class ParameterSpace:
             out.append(nonzero[0] if nonzero else m[0])
         return out
 
+    @functools.cached_property
+    def nominal_values(self) -> np.ndarray:
+        """``(p,)`` the representative values of the nominal aircraft (``theta = 0``),
+        computed once (:meth:`values` builds the aircraft)."""
+        return self.values(np.zeros(self.size))
+
     def values(self, theta) -> np.ndarray:
         """Representative coefficient value of each parameter, (p,) (see
         :meth:`representatives`)."""
@@ -218,7 +225,7 @@ class ParameterSpace:
         for i, p in enumerate(self.params):
             if p.prior is not None:
                 mean, std = p.prior
-                nominal = self.values(jnp.zeros(self.size))[i]
+                nominal = self.nominal_values[i]
                 tr = self.transforms[i]
                 val = (nominal * jnp.exp(theta[i]) if tr == "log" else nominal + theta[i]
                        if tr == "offset" else jax.nn.sigmoid(
@@ -232,7 +239,7 @@ class ParameterSpace:
         transform)."""
         lo = np.full(self.size, -np.inf)
         hi = np.full(self.size, np.inf)
-        nominal = self.values(np.zeros(self.size))
+        nominal = self.nominal_values
         for i, p in enumerate(self.params):
             if p.bounds is None:
                 continue
