@@ -123,3 +123,16 @@ def test_fit_command_takes_several_flights_and_validates_on_held_out_ones(tmp_pa
     assert pairs[1][1] < 0.5 * pairs[1][0] and pairs[2][1] < 0.5 * pairs[2][0], rows
     with pytest.raises(SystemExit):
         main(["fit", C172, str(files[0]), "--fit", "wing*.c0", "--validate"])
+
+
+def test_the_console_script_entry_point_resolves():
+    """pyproject's `flightjax` script names an importable function: the README's demo
+    command runs through it (it named the old public `flightjax.cli` after the layout
+    change, and the installed command failed with ModuleNotFoundError)."""
+    import importlib
+    import tomllib
+
+    with open(ROOT / "pyproject.toml", "rb") as f:
+        target = tomllib.load(f)["project"]["scripts"]["flightjax"]
+    module, func = target.split(":")
+    assert getattr(importlib.import_module(module), func) is main
