@@ -175,8 +175,34 @@ def surface_force(surface: Surface, air_velocity_b, density, control_inputs=None
     return R_s @ F_s
 
 
+def slipstream_speed(thrust, v_axial, density, radius):
+    """The far-wake velocity increase ``2 v_i`` of momentum theory (the spec's 3.14), as
+    the textbook writes it: ``v_i = (-V + sqrt(V^2 + 2 T / (rho A))) / 2``, ``A = pi R^2``
+    with the tip radius ``R = radius / 0.75``; no slipstream for ``T <= 0``, ``V < 0`` as
+    static; 0 (and zero gradients) where the root's argument is below ``tiny**(1/2)``."""
+    T = jnp.maximum(thrust, 0.0) * (thrust > 0)
+    V = jnp.maximum(v_axial, 0.0) * (v_axial > 0)
+    A = jnp.pi * (radius / 0.75) ** 2
+    arg = V**2 + 2 * T / (density * A)
+    ok = arg > jnp.finfo(jnp.result_type(arg)).tiny ** 0.5
+    v_i = 0.5 * (-V + jnp.sqrt(jnp.where(ok, arg, 1.0)))
+    return jnp.where(ok, 2 * v_i, 0.0)
+
+
+def slipstream_shares(surface_position_b, propellers):
+    """(n_p,) the shares of the propellers' slipstreams reaching a surface at
+    `surface_position_b`: the nearest axis line (within 1 mm, shared equally)."""
+    def distance(hub, axis):
+        r = surface_position_b - hub
+        return jnp.linalg.norm(r - (r @ axis) * axis)
+
+    d = jax.vmap(distance)(propellers.position_b, propellers.axis_b)
+    near = (d <= jnp.min(d) + 1e-3).astype(d.dtype)
+    return jax.lax.stop_gradient(near / jnp.sum(near))
+
+
 def surface_loads(
-    surfaces: Surface, v_air_cg_b, omega_b, cg_b, density, control_inputs=None
+    surfaces: Surface, v_air_cg_b, omega_b, cg_b, density, control_inputs=None, wash_b=None
 ) -> tuple[jax.Array, jax.Array]:
     """Total aerodynamic force and torque about the CG of an aircraft's stacked surfaces.
 
@@ -193,6 +219,7 @@ def surface_loads(
     - `cg_b`: (3,) m, CG position in body axes.
     - `density`: () kg/m^3.
     - `control_inputs`: (4,) (elevator, aileron, rudder, flaps), or None for zeros.
+    - `wash_b`: (n, 3) m/s, the slipstream's velocity at each surface (body axes), or None.
 
     **Returns:** `(force_b, torque_b)`, (3,) N and (3,) N m, body axes, torque about the CG.
     """
@@ -204,13 +231,15 @@ def surface_loads(
             f"shape {surfaces.batch_shape}; vmap over extra batch axes"
         )
 
-    def one(surface):
+    def one(surface, wash):
         r_b = surface.position_b - cg_b
-        v_b = v_air_cg_b - jnp.cross(omega_b, r_b)
+        v_b = v_air_cg_b - jnp.cross(omega_b, r_b) + wash
         F_b = surface_force(surface, v_b, density, control_inputs)
         return F_b, jnp.cross(r_b, F_b)
 
-    F_b, tau_b = jax.vmap(one)(surfaces)
+    if wash_b is None:
+        wash_b = jnp.zeros(surfaces.position_b.shape, surfaces.position_b.dtype)
+    F_b, tau_b = jax.vmap(one)(surfaces, wash_b)
     return jnp.sum(F_b, axis=0), jnp.sum(tau_b, axis=0)
 
 
@@ -318,9 +347,29 @@ def loads(aircraft, mp, state, controls, wind_w) -> Loads:
     prop_omega_dot = jnp.zeros_like(state.prop_omega)
     prop_pitch_dot = jnp.zeros_like(state.prop_pitch)
 
+    wash_b = None
+    if (aircraft.surfaces is not None and aircraft.surfaces.slipstream_term
+            and aircraft.propellers is not None):
+        # the slipstream (the spec's 3.14-3.16): each propeller's far-wake increase, along
+        # minus its axis, times the surface's coefficient and its share
+        pl = propulsion_loads(aircraft.propellers, aircraft.engines, state.prop_omega,
+                              state.prop_pitch, v_air_cg_b, state.omega_b, mp.cg_b, density,
+                              controls.throttle, controls.prop_speed_target,
+                              controls.prop_feather)
+        props = aircraft.propellers
+
+        def axial(position, axis):
+            return -jnp.dot(v_air_cg_b - jnp.cross(state.omega_b, position - mp.cg_b), axis)
+
+        v_axial = jax.vmap(axial)(props.position_b, props.axis_b)
+        dv = slipstream_speed(pl.thrust, v_axial, density, props.radius)       # (n_p,)
+        shares = jax.vmap(lambda p: slipstream_shares(p, props))(
+            aircraft.surfaces.position_b)                                       # (n, n_p)
+        wash_b = (aircraft.surfaces.slipstream[:, None] * shares * dv) @ (-props.axis_b)
+
     if aircraft.surfaces is not None:
         f, t = surface_loads(aircraft.surfaces, v_air_cg_b, state.omega_b, mp.cg_b, density,
-                             controls.surface_inputs())
+                             controls.surface_inputs(), wash_b)
         force_b, torque_b = force_b + f, torque_b + t
 
     if aircraft.propellers is not None:

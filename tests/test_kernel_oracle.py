@@ -150,3 +150,96 @@ def test_forward_mode_through_simulate_batch_matches_grad_and_finite_differences
     # central differences: O(h^2) truncation and ~1e-16 |height| / h rounding (~1e-8)
     np.testing.assert_allclose(jf, fd, rtol=1e-5, atol=1e-6)
     assert np.all(np.abs(np.asarray(jf)) > 1e-3)
+
+
+def _washed(ac):
+    """`ac` with the propeller slipstream (docs/model.md, section 3.10) on the tail."""
+    from flightjax._physics.surface import with_slipstream_term
+
+    k = jnp.asarray([0.8 if n.startswith("htail") else 0.5 if n.startswith("fin") else 0.0
+                     for n in ac.surface_names])
+    ac = eqx.tree_at(lambda a: a.surfaces, ac, with_slipstream_term(ac.surfaces))
+    return eqx.tree_at(lambda a: a.surfaces.slipstream, ac, k)
+
+
+def test_the_slipstream_kernel_equals_the_oracle_in_value_and_both_modes():
+    """The C172-like with a washed tail: values, the tangent along the state and every
+    coefficient the oracle has (the slipstream coefficients included), and the gradient
+    with respect to the slipstream coefficients and the state."""
+    rng = np.random.default_rng(13)
+    ac = _washed(_with_governor(_config("c172")))
+    B = 24
+    states = _states(ac, B, rng)
+    c = jax.tree.map(lambda x: x[:, 0], _controls(B, rng))
+    wind = jnp.asarray(rng.normal(size=(B, 3)) * 5.0)
+    kern = jax.jit(jax.vmap(_kernel_one, in_axes=(None, 0, 0, 0)))
+    orac = jax.jit(jax.vmap(_oracle_one, in_axes=(None, 0, 0, 0)))
+    d_k, d_o = kern(ac, states, c, wind), orac(ac, states, c, wind)
+    _assert_close(d_k, d_o, what="slipstream")
+    plain = _with_governor(_config("c172"))
+    assert not np.allclose(d_o.omega_b, orac(plain, states, c, wind).omega_b)
+
+    ds = jax.tree.map(lambda x: jnp.asarray(rng.normal(size=x.shape)), states)
+    dac = jax.tree.map(lambda x: jnp.asarray(rng.normal(size=x.shape)) * 0.01 * (1 + abs(x)),
+                       eqx.filter(ac, eqx.is_inexact_array))
+    dac = eqx.tree_at(lambda a: [getattr(a.surfaces, k) for k in YASIM_TERMS], dac,
+                      [jnp.zeros_like(getattr(ac.surfaces, k)) for k in YASIM_TERMS])
+    extra = ("C_max", "gear_ratio", "manual_pitch")
+    dac = eqx.tree_at(lambda a: [getattr(a.propellers, k) for k in extra], dac,
+                      [jnp.zeros_like(getattr(ac.propellers, k)) for k in extra])
+    dac = eqx.tree_at(lambda a: a.surfaces.slipstream, dac,
+                      jnp.asarray(rng.normal(size=ac.n_surfaces)))
+
+    def tangent(f):
+        def one(s, ci, w, d_s):
+            return jax.jvp(lambda a, s: f(a, s, ci, w), (ac, s), (dac, d_s))[1]
+        return jax.jit(jax.vmap(one))(states, c, wind, ds)
+
+    _assert_close(tangent(_kernel_one), tangent(_oracle_one), what="slipstream jvp")
+    proj = jax.tree.map(lambda x: jnp.asarray(rng.normal(size=x.shape)), states)
+
+    def cotangent(f):
+        def one(s, ci, w, p):
+            def scalar(a, s):
+                d = f(a, s, ci, w)
+                return sum(jnp.sum(getattr(d, k) * getattr(p, k)) for k in FIELDS)
+            g_a, g_s = jax.grad(scalar, argnums=(0, 1))(ac, s)
+            return g_a.surfaces.slipstream, g_a.propellers.radius, g_s
+        return jax.jit(jax.vmap(one))(states, c, wind, proj)
+
+    (gk_k, gk_r, gk_s), (go_k, go_r, go_s) = cotangent(_kernel_one), cotangent(_oracle_one)
+    _assert_close(gk_s, go_s, what="slipstream vjp state")
+    for a, b in ((gk_k, go_k), (gk_r, go_r)):
+        assert np.all(np.isfinite(a)) and np.max(np.abs(b)) > 0
+        np.testing.assert_allclose(a, b, rtol=RTOL, atol=RTOL * float(np.max(np.abs(b))))
+
+
+@pytest.mark.parametrize("fleet", [False, True])
+def test_the_batched_slipstream_kernel_equals_the_oracle(fleet):
+    """The batch layout with the slipstream (shared aircraft: the matrix-product path with
+    the slipstream's columns; per aircraft: the elementwise path) against the oracle."""
+    rng = np.random.default_rng(14)
+    ac = _washed(_with_governor(_config("c172")))
+    B = 16
+    acs = _fleet(ac, B, rng) if fleet else ac
+    if fleet:
+        acs = eqx.tree_at(lambda a: a.surfaces.slipstream, acs, acs.surfaces.slipstream
+                          * jnp.asarray(rng.uniform(0.5, 1.5, (B, 1))))
+    states = _states(ac, B, rng)
+    c = jax.tree.map(lambda x: x[:, 0], _controls(B, rng))
+    shared_c = fj.Controls(throttle=0.6, elevator=-0.2, aileron=0.1, rudder=0.05, flaps=0.3)
+    wind = jnp.asarray(rng.normal(size=(B, 3)) * 5.0)
+    for controls, what in ((c, "per-aircraft controls"), (shared_c, "shared controls")):
+        ci = controls if controls is c else jax.tree.map(
+            lambda x: jnp.broadcast_to(x, (B,)), controls)
+        ref = jax.vmap(_oracle_one, in_axes=(0 if fleet else None, 0, 0, 0))
+
+        def batched(acs, states, controls=controls):
+            prep = bk.prepare(acs, 1, fleet)
+            d = bk.derivative(prep, bk.to_lanes(states, 1), bk.frames(prep,
+                                                                      controls.channels()),
+                              wind.T)
+            return jax.tree.map(lambda x: jnp.moveaxis(x, -1, 0), d)
+
+        _assert_close(jax.jit(batched)(acs, states), jax.jit(ref)(acs, states, ci, wind),
+                      what=f"slipstream {what}")

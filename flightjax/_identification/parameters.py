@@ -13,7 +13,9 @@ segment's ``c0`` times ``exp(theta_g)``"), which is what flight data can identif
 ``shared=False`` gives one parameter per selected coefficient. Positive coefficients are
 fitted in log space (they stay positive), control gains as scale factors too (so a shared
 factor keeps the left and right ailerons antisymmetric), signed offsets (``cz0``,
-positions) additively, and ``eta_c`` through a logit (it stays in (0, 1)).
+positions) and the slipstream coefficients (``htail*.slipstream``, which start at 0;
+selecting one turns the term on, docs/model.md, section 3.10) additively, and ``eta_c``
+through a logit (it stays in (0, 1)).
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ __all__ = ["Param", "ParameterSpace", "coefficient_names"]
 # field -> transform; fields not listed cannot be fitted
 _SURFACE = {"c0": "log", "cz": "log", "cz0": "offset", "stall_alpha": "log",
             "stall_width": "log", "stall_peak": "log", "control_gain": "log",
-            "position_b": "offset"}
+            "position_b": "offset", "slipstream": "offset"}
 _PROPELLER = {"J0": "log", "F0": "log", "eta_c": "logit", "radius": "log",
               "inertia": "log", "governor_gain": "log"}
 _ENGINE = {"power_sl": "log", "omega_stall": "log", "idle_fraction": "offset",
@@ -155,6 +157,15 @@ class ParameterSpace:
                 self.transforms.append(entries[g[0]][3])
                 self.members.append([entries[j][0] for j in g])
                 self.params.append(sel)
+        # a selected slipstream coefficient (docs/model.md, section 3.10) needs the term
+        # evaluated: turned on here (at the aircraft's coefficients, 0 by default, the
+        # dynamics are unchanged), so that the fit can move it from 0
+        if (aircraft.surfaces is not None and not aircraft.surfaces.slipstream_term
+                and any(entries[j][1] == ("surfaces", "slipstream") for j in assign)):
+            from .._physics.surface import with_slipstream_term
+
+            aircraft = _set(aircraft, ("surfaces",), with_slipstream_term(aircraft.surfaces))
+            self.aircraft = aircraft
         # per leaf: the parameter index of each element (-1: not fitted)
         self._maps = {}
         for j, k in assign.items():

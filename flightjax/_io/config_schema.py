@@ -161,6 +161,12 @@ SCHEMA: dict[str, list[Field]] = {
           "nonnegative"),
         F("stall_peak", "floats2", [1.5, 1.0], "",
           "Pre-stall / post-stall 45-deg lift peak ratio: forward, reverse.", "positive"),
+        F("slipstream", "float", OMIT, "",
+          "Propeller slipstream coefficient of every segment: the fraction of the nearest "
+          "propeller's far-wake velocity increase 2 v_i the panels' air gains along the "
+          "propeller axis (docs/model.md, section 3.10; a flightjax extension, not in "
+          "YASim). Absent: no slipstream (YASim's model); given, even as 0, the term is "
+          "evaluated and can be fitted.", "nonnegative"),
         F("control", "tables", [], doc="Control surfaces over a span fraction."),
     ],
     "wing.control": [
@@ -203,6 +209,10 @@ SCHEMA: dict[str, list[Field]] = {
             "(neutral).", check) for k, (unit, doc, check) in _TERM_DOCS.items()],
         F("extended", "bool", OMIT, "",
           "Evaluate YASim's terms even where all are neutral (default: where any is not)."),
+        F("slipstream", "float", OMIT, "",
+          "Propeller slipstream coefficient (see wing; docs/model.md, section 3.10). "
+          "Absent: none; given, even as 0, the term is evaluated (for every surface of the "
+          "aircraft).", "nonnegative"),
         *[F(f"{part}_output", "route", OMIT, "",
             f"[output, side] of [control_map] driving the {part} (side 0: the output's "
             "left value, 1: its right); default [-1, 0]: not driven.")

@@ -127,7 +127,8 @@ def prepare(aircraft: Aircraft, n_lanes: int = 0, batched: bool = False, one=Non
 
     cg = k(mp.cg_b, 1)
     surfaces = (None if aircraft.surfaces is None
-                else prepare_surfaces(aircraft.surfaces, cg, n_lanes, batched))
+                else prepare_surfaces(aircraft.surfaces, cg, n_lanes, batched,
+                                      propellers=aircraft.propellers))
     propulsion = (None if (aircraft.propellers is None and aircraft.jets is None
                            and aircraft.thrusters is None)
                   else prepare_propulsion(aircraft.propellers, aircraft.engines, cg, n_lanes,
@@ -248,16 +249,22 @@ def loads(prep: Prepared, y: State, step: StepInputs, wind_w, *, atmosphere=isa)
     omega = (y.omega_b[0], y.omega_b[1], y.omega_b[2])
     zero = jnp.zeros_like(rho)
     F, tau, h = (zero,) * 3, (zero,) * 3, (zero,) * 3
-    if prep.surfaces is not None:
-        F, tau = surface_air_loads(prep.surfaces, step.frames, v_air, omega, rho, one,
-                                   step.actuators, sound)
-    omega_dot = jnp.zeros(y.prop_omega.shape, rho.dtype)
-    pitch_dot = omega_dot
+    # the slipstream (docs/model.md, section 3.10): the propellers before the surfaces
+    washed = prep.surfaces is not None and prep.surfaces.wash is not None
+    pl = None
     if prep.propulsion is not None:
         throttle, target, feather, *extra = step.propulsion
         pl = propulsion_kernel(prep.propulsion, y.prop_omega, y.prop_pitch, v_air, omega,
                                rho, throttle, target, feather, one, pressure=pressure,
-                               temperature=temperature, extra=ExtraControls(*extra))
+                               temperature=temperature, extra=ExtraControls(*extra),
+                               slipstream=washed)
+    if prep.surfaces is not None:
+        F, tau = surface_air_loads(prep.surfaces, step.frames, v_air, omega, rho, one,
+                                   step.actuators, sound,
+                                   wash=None if pl is None else pl.slipstream)
+    omega_dot = jnp.zeros(y.prop_omega.shape, rho.dtype)
+    pitch_dot = omega_dot
+    if pl is not None:
         F = tuple(F[i] + pl.force_b[i] for i in range(3))
         tau = tuple(tau[i] + pl.torque_b[i] for i in range(3))
         h = pl.h_b

@@ -37,7 +37,7 @@ import numpy as np
 from .. import _validation as v
 
 __all__ = ["Propeller", "propeller_forces", "efficiency_constants", "takeoff_thrust_cap",
-           "LAWS", "YASIM_WINDMILL_LAMBDA"]
+           "LAWS", "YASIM_WINDMILL_LAMBDA", "slipstream_speed", "SLIPSTREAM_RADIUS_FRACTION"]
 
 #: The propeller laws (the static field ``Propeller.law``).
 LAWS = ("note", "yasim")
@@ -395,3 +395,39 @@ def takeoff_thrust_cap(propeller: Propeller, power, omega, density=1.225):
     gamma0 = propeller.eta_c * beta / propeller.J0
     return (power / omega) * gamma0 / (0.5 * density * (propeller.radius * omega) ** 2
                                        * propeller.F0)
+
+
+#: The characteristic radius ``r`` of a :class:`Propeller` as a fraction of its tip radius
+#: (the conventional 0.75 blade station): the slipstream's disk area is
+#: ``pi (r / SLIPSTREAM_RADIUS_FRACTION)^2`` (docs/model.md, equation 3.14).
+SLIPSTREAM_RADIUS_FRACTION = 0.75
+
+
+def slipstream_speed(thrust, v_axial, density, radius):
+    """The far-wake velocity increase ``2 v_i`` of a propeller by momentum theory
+    (docs/model.md, equation 3.14), elementwise.
+
+    ``T = 2 rho A v_i (V + v_i)`` gives the far-wake speed
+    ``V_j = V + 2 v_i = sqrt(V^2 + 2 T / (rho A))``, and the increase is evaluated as
+    ``2 v_i = c / (V + sqrt(V^2 + c))``, ``c = 2 T / (rho A)`` (no cancellation at small
+    thrust), with the disk area ``A = pi (radius / 0.75)^2`` (`radius` is the
+    characteristic radius, 0.75 of the tip). Negative thrust (a windmilling propeller)
+    counts as 0 (no slipstream; momentum theory does not hold in the windmill state), a
+    negative axial speed as 0 (the static formula ``2 v_i = sqrt(2 T / (rho A))``); where
+    ``V^2 + c`` is below ``tiny**(1/2)`` (no thrust at rest) the increase is 0 with zero
+    gradients (docs/model.md, section 7).
+
+    **Arguments:** `thrust` N, `v_axial` m/s (positive moving along the axis), `density`
+    kg/m^3 (> 0), `radius` m (> 0), broadcastable.
+
+    **Returns:** ``2 v_i`` m/s, >= 0.
+    """
+    dtype = jnp.result_type(thrust, v_axial, density, radius, float)
+    t = jnp.where(thrust > 0, thrust, 0.0)
+    vp = jnp.where(v_axial > 0, v_axial, 0.0)
+    disk = jnp.pi * (radius * (1.0 / SLIPSTREAM_RADIUS_FRACTION)) ** 2
+    c = 2.0 * t / (density * disk)
+    s = vp * vp + c
+    flowing = s > jnp.finfo(dtype).tiny ** 0.5
+    v_jet = jnp.sqrt(jnp.where(flowing, s, 1.0))
+    return jnp.where(flowing, c / jnp.where(flowing, vp + v_jet, 1.0), 0.0)

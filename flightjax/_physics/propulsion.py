@@ -47,7 +47,7 @@ from .governor import effective_J0, pitch_rate
 from .jet import Jet, JetControls, jet_direction, jet_thrust
 from .layout import keep, to_kernel, total
 from .linalg import cross, dot
-from .propeller import Propeller, propeller_forces
+from .propeller import Propeller, propeller_forces, slipstream_speed
 from .thruster import Thruster, thruster_thrust
 
 __all__ = ["PropulsionLoads", "PropulsionCoefficients", "ExtraControls", "prepare_propulsion",
@@ -71,6 +71,8 @@ class PropulsionLoads(eqx.Module):
       propeller receives ``engine_torque / gear_ratio``).
     - `jet_thrust`: (n_jets,) N, each jet's thrust (diagnostic; None without jets).
     - `thruster_thrust`: (n_thrusters,) N, each thruster's force (diagnostic; None without).
+    - `slipstream`: (n,) m/s, each propeller's far-wake velocity increase ``2 v_i``
+      (docs/model.md, equation 3.14), where asked for (else None).
     """
 
     force_b: jax.Array
@@ -83,6 +85,7 @@ class PropulsionLoads(eqx.Module):
     engine_torque: jax.Array
     jet_thrust: jax.Array | None = None
     thruster_thrust: jax.Array | None = None
+    slipstream: jax.Array | None = None
 
 
 class PropulsionCoefficients(NamedTuple):
@@ -196,7 +199,7 @@ def _splitter(counts, n_lanes, dtype):
 
 def propulsion_kernel(pc: PropulsionCoefficients, prop_omega, prop_pitch, v_air, omega, rho,
                       throttle, target, feather, one=None, *, pressure=None, temperature=None,
-                      extra: ExtraControls | None = None):
+                      extra: ExtraControls | None = None, slipstream: bool = False):
     """Propulsion loads in the kernel layout (docs/model.md, equations 4.6-4.10, 4.14-4.23).
 
     **Arguments:** `pc` (:func:`prepare_propulsion`); `prop_omega`, `prop_pitch`
@@ -206,7 +209,9 @@ def propulsion_kernel(pc: PropulsionCoefficients, prop_omega, prop_pitch, v_air,
     None, or a None field: its default) broadcastable to ``L``, or per element ``(n_all, *L)``
     with ``n_all = n_propellers + n_jets + n_thrusters`` in that order (a thruster's
     throttle may be negative); `one`: :func:`flightjax._physics.layout.keep`;
-    `pressure` Pa, `temperature` K, ``L``: needed when :func:`propulsion_needs_air`.
+    `pressure` Pa, `temperature` K, ``L``: needed when :func:`propulsion_needs_air`;
+    `slipstream` (static): also return each propeller's far-wake velocity increase
+    (docs/model.md, equation 3.14).
 
     **Returns:** a :class:`PropulsionLoads` whose vectors are 3-tuples of ``L``-shaped
     arrays and per-element fields ``(n, *L)``.
@@ -228,6 +233,7 @@ def propulsion_kernel(pc: PropulsionCoefficients, prop_omega, prop_pitch, v_air,
     n_p = counts[0]
     omega_dot = jnp.zeros((n_p,) + jnp.shape(rho), dtype)
     pitch_dot = thrust = tau_prop = tau_eng = omega_dot
+    wash = None
     if props is not None:
         thr, tgt, fea = (split(x, k)[0] for x, k in ((throttle, "throttle"),
                                                      (target, "prop_speed_target"),
@@ -250,6 +256,8 @@ def propulsion_kernel(pc: PropulsionCoefficients, prop_omega, prop_pitch, v_air,
         thrust, tau_prop, tau_eng = keep(jnp.stack([jnp.broadcast_to(x, shape) for x in
                                                     (thrust, tau_prop, tau_eng)]), one)
         tau_shaft = tau_eng * inv_gear  # the engine's torque on the propeller shaft
+        if slipstream:
+            wash = slipstream_speed(thrust, v_axial, rho, props.radius)
         Fp = tuple(thrust * a[i] for i in range(3))
         rxF = cross(r, Fp)
         w = jnp.where(prop_omega >= 0, prop_omega, 0.0)
@@ -283,7 +291,7 @@ def propulsion_kernel(pc: PropulsionCoefficients, prop_omega, prop_pitch, v_air,
         F = [F[i] + total(Fe[i]) for i in range(3)]
         M = [M[i] + total(rxF[i]) for i in range(3)]
     return PropulsionLoads(tuple(F), tuple(M), tuple(h), omega_dot, pitch_dot, thrust,
-                           tau_prop, tau_eng, F_jet, F_thr)
+                           tau_prop, tau_eng, F_jet, F_thr, wash)
 
 
 def propulsion_loads(propellers: Propeller | None, engines: PistonEngine | None, prop_omega,

@@ -64,14 +64,29 @@ YASIM_TERMS = {"cx": 1.0, "cy": 1.0, "shear": 0.0, "shear_tilt": 1.0, "induced":
                "transonic": 0.0, "mcrit": 0.6}
 
 
-def _with_extended(surface, extended: bool):
-    """`surface` with its static `extended` flag set (its leaves unchanged)."""
+def _with_flags(surface, **flags):
+    """`surface` with static flags set (`extended`, `slipstream_term`; its leaves
+    unchanged)."""
     leaves, treedef = jax.tree.flatten(surface)
     template = object.__new__(type(surface))
     for f in dataclasses.fields(surface):
         object.__setattr__(template, f.name, getattr(surface, f.name))
-    object.__setattr__(template, "extended", bool(extended))
+    for name, value in flags.items():
+        object.__setattr__(template, name, bool(value))
     return jax.tree.unflatten(jax.tree.structure(template), leaves)
+
+
+def _with_extended(surface, extended: bool):
+    """`surface` with its static `extended` flag set (its leaves unchanged)."""
+    return _with_flags(surface, extended=extended)
+
+
+def with_slipstream_term(surface, on: bool = True):
+    """`surface` (one, a stack or a batch) with the slipstream term evaluated (`on`) or
+    not, its leaves unchanged (docs/model.md, section 3.10): turning it on for a surface
+    whose `slipstream` coefficients are 0 leaves the dynamics unchanged and lets a fit or
+    a gradient move them from 0."""
+    return _with_flags(surface, slipstream_term=on)
 
 
 def _arr(name, x, shape):
@@ -127,6 +142,16 @@ class Surface(eqx.Module):
       kernel then evaluates them; otherwise it evaluates only the note's terms, which is
       the same law at the neutral values).
 
+    flightjax's propeller slipstream (docs/model.md, section 3.10; not in YASim):
+
+    - `slipstream`: () [0] the fraction of its propeller's far-wake velocity increase
+      ``2 v_i`` that the surface's air gains along the propeller axis (equation 3.15);
+      0 is YASim's model (no slipstream). The surface's propeller is the one whose axis
+      line passes nearest to its position (ties share equally; equation 3.16).
+    - `slipstream_term`: static bool: whether the kernel evaluates the slipstream (True
+      when `slipstream` is given, even as 0, so that a fit can move it from 0; otherwise
+      the term costs nothing).
+
     Which control drives a surface's flap, slat, spoiler or incidence is the aircraft's
     :class:`~flightjax._physics.control_map.ControlMap` (docs/model.md, section 3.9).
     """
@@ -156,7 +181,9 @@ class Surface(eqx.Module):
     moment_arm: jax.Array
     transonic: jax.Array
     mcrit: jax.Array
+    slipstream: jax.Array
     extended: bool = eqx.field(static=True, default=False)
+    slipstream_term: bool = eqx.field(static=True, default=False)
 
     def __init__(
         self,
@@ -173,6 +200,8 @@ class Surface(eqx.Module):
         airfoil: bool = False,
         name: str = "surface",
         extended: bool | None = None,
+        slipstream=None,
+        slipstream_term: bool | None = None,
         **yasim_terms,
     ):
         """Validate and convert concrete inputs; see the class docstring for the fields.
@@ -186,6 +215,10 @@ class Surface(eqx.Module):
         - `name`: used only in error messages (``wing_left.c0: must be >= 0, got -1.0``).
         - `extended`: None: True if any of YASim's terms is given away from its neutral
           value (they must be concrete then); else as given (traced constructors).
+        - `slipstream`: the slipstream coefficient (docs/model.md, section 3.10), >= 0;
+          None: 0 without the term.
+        - `slipstream_term`: None: True if `slipstream` is given (0 included); else as
+          given.
         - `**yasim_terms`: YASim's terms (``cx``, ``shear``, ``flap_lift``, ...: see the
           class docstring); an unknown name is an error.
 
@@ -225,6 +258,11 @@ class Surface(eqx.Module):
                 elif np.any(np.asarray(value) != default):
                     neutral = False
         self.extended = (not neutral) if extended is None else bool(extended)
+        self.slipstream = _arr(f"{name}.slipstream", 0.0 if slipstream is None else slipstream,
+                               ())
+        self.slipstream_term = (slipstream is not None if slipstream_term is None
+                                else bool(slipstream_term))
+        val.require_nonnegative(f"{name}.slipstream", self.slipstream)
         val.require_orthonormal(f"{name}.axes_b", self.axes_b)
         val.require_nonnegative(f"{name}.c0", self.c0)
         val.require_nonnegative(f"{name}.cz", self.cz)
@@ -342,7 +380,9 @@ class Surface(eqx.Module):
         if len(shapes) != 1:
             raise val.InputError(f"Surface.stack: surfaces have different batch shapes {shapes}")
         extended = any(s.extended for s in surfaces)
-        surfaces = [s if s.extended == extended else _with_extended(s, extended)
+        term = any(s.slipstream_term for s in surfaces)
+        surfaces = [s if (s.extended, s.slipstream_term) == (extended, term)
+                    else _with_flags(s, extended=extended, slipstream_term=term)
                     for s in surfaces]
         return jax.tree.map(lambda *xs: jnp.stack(xs), *surfaces)
 
@@ -389,6 +429,11 @@ class SurfaceCoefficients(NamedTuple):
     - `yasim`: None (every surface at the note's law), or a dict of YASim's terms
       (:data:`YASIM_TERMS`), each ``(*E, *L')``, plus ``"alpha0"``, ``"width0"``, the
       unshifted forward stall angle and width (the flap fade's), and ``"inv_w0"``.
+    - `wash`: None (no slipstream term), or ``(weights, direction)``: ``weights``
+      ``(n_p, *E, *L')`` the share of propeller ``p``'s far-wake increase each surface
+      gains (its `slipstream` coefficient on its nearest propeller, equation 3.16) and
+      ``direction`` ``(3, n_p, *L')`` the body direction it gains it in (``-axis``,
+      equation 3.15).
     """
 
     r_b: jax.Array
@@ -401,6 +446,7 @@ class SurfaceCoefficients(NamedTuple):
     t0: jax.Array
     boost: jax.Array
     yasim: dict | None = None
+    wash: tuple | None = None
 
 
 class SurfaceFrames(NamedTuple):
@@ -414,8 +460,29 @@ class SurfaceFrames(NamedTuple):
     m: jax.Array
 
 
-def prepare_surfaces(surfaces: Surface, cg_b, n_lanes: int = 0, batched: bool = False
-                     ) -> SurfaceCoefficients:
+def slipstream_shares(surfaces: Surface, propellers) -> jax.Array:
+    """``(*B, n, n_p)``: the share of each propeller's slipstream that reaches each surface,
+    before its `slipstream` coefficient (docs/model.md, equation 3.16): 1 for the
+    propeller whose axis line (through its hub along its axis) passes nearest to the
+    surface's position, shared equally among propellers within 1 mm of the nearest; 0
+    for the others. Piecewise constant in the positions: no gradient flows through it.
+
+    `surfaces`, `propellers`: stacks with the same leading batch axes (``(*B, n, ...)``,
+    ``(*B, n_p, ...)``)."""
+    ps = jax.lax.stop_gradient(surfaces.position_b)[..., :, None, :]
+    hub = jax.lax.stop_gradient(propellers.position_b)[..., None, :, :]
+    axis = jax.lax.stop_gradient(propellers.axis_b)[..., None, :, :]
+    r = ps - hub
+    perp = r - jnp.sum(r * axis, axis=-1, keepdims=True) * axis
+    d2 = jnp.sum(perp * perp, axis=-1)
+    d = jnp.sqrt(d2)
+    near = d <= jnp.min(d, axis=-1, keepdims=True) + 1e-3
+    share = near.astype(d.dtype)
+    return share / jnp.sum(share, axis=-1, keepdims=True)
+
+
+def prepare_surfaces(surfaces: Surface, cg_b, n_lanes: int = 0, batched: bool = False,
+                     propellers=None) -> SurfaceCoefficients:
     """:class:`SurfaceCoefficients` of one surface, a stack, or a batch of stacks.
 
     **Arguments:**
@@ -424,6 +491,9 @@ def prepare_surfaces(surfaces: Surface, cg_b, n_lanes: int = 0, batched: bool = 
       axis if `batched`).
     - `cg_b`: ``(3, *L')`` m, the CG in the kernel layout (or ``(3,)``).
     - `n_lanes`, `batched`: the layout (:func:`flightjax._physics.layout.to_kernel`).
+    - `propellers`: the aircraft's stacked :class:`~flightjax.Propeller` (leaves
+      ``(*B, n_p, ...)``) or None; with the static ``surfaces.slipstream_term`` the
+      slipstream's weights and directions (docs/model.md, section 3.10).
 
     The four flow cases (docs/model.md, equation 3.3) get their stall constants here:
     the stall angle, width and peak of each case and the positive stall angle of its flow
@@ -450,11 +520,17 @@ def prepare_surfaces(surfaces: Surface, cg_b, n_lanes: int = 0, batched: bool = 
         yasim = {f: k(getattr(surfaces, f)) for f in YASIM_TERMS}
         yasim["alpha0"], yasim["width0"] = sa[0], sw[0]
         yasim["inv_w0"] = inv_w[0]
+    wash = None
+    if surfaces.slipstream_term and propellers is not None:
+        weights = surfaces.slipstream[..., None] * slipstream_shares(surfaces, propellers)
+        weights = k(weights)  # (n, n_p, *L') -> (n_p, n, *L')
+        wash = (jnp.swapaxes(weights, 0, 1),
+                -to_kernel(propellers.axis_b, 1, n_lanes, batched))
     return SurfaceCoefficients(
         r_b=k(surfaces.position_b, 1) - cg, axes=k(surfaces.axes_b, 2, reverse=True),
         gain=k(surfaces.control_gain, 1), half_c0=0.5 * k(surfaces.c0), cz=k(surfaces.cz),
         cz0=k(surfaces.cz0), inv_w=inv_w, t0=sa * inv_w,
-        boost=jnp.where(stall, c_s / (2 * a_p_safe), 1.0), yasim=yasim)
+        boost=jnp.where(stall, c_s / (2 * a_p_safe), 1.0), yasim=yasim, wash=wash)
 
 
 def surface_frames(s: SurfaceCoefficients, inputs=None) -> SurfaceFrames:
@@ -608,24 +684,44 @@ def surface_force_s(s: SurfaceCoefficients, u, rho, act: SurfaceActuators | None
     return jnp.stack([q * X, q * Y, q * Z2]), moment
 
 
+def _shared(x, n_elem_axes):
+    """Whether `x`'s lane axes (after its `n_elem_axes` leading axes) are all size 1."""
+    return all(d == 1 for d in x.shape[n_elem_axes:])
+
+
 def _surface_matrix(fr: SurfaceFrames):
     """The frames as one ``(3, 6, n)`` matrix ``K``: ``u = K (v_air, -omega)``,
     ``(F_b, tau_b) = K^T F``, when they are shared by the lanes; else None."""
     e, m = fr.e, fr.m
-    if e.ndim == 3 or all(d == 1 for d in e.shape[3:]):
+    if e.ndim == 3 or _shared(e, 3):
         return jnp.concatenate([e.reshape(e.shape[:3]), m.reshape(m.shape[:3])], axis=1)
     return None
 
 
+def _wash_matrix(fr: SurfaceFrames, wash_coefficients):
+    """The slipstream's columns ``(3, n_p, n)`` of ``K`` (docs/model.md, equation 3.15):
+    ``u_j += sum_p W[p, s] (e_j . d_p) w_p`` for the far-wake increases ``w_p``, when
+    the weights and directions are shared by the lanes; else None."""
+    weights, direction = wash_coefficients
+    if not (_shared(weights, 2) and _shared(direction, 2)):
+        return None
+    n_p, n = weights.shape[:2]
+    e = fr.e.reshape(fr.e.shape[:3])
+    return jnp.einsum("jis,ps,ip->jps", e, weights.reshape(n_p, n), direction.reshape(3, n_p))
+
+
 def surface_air_loads(s: SurfaceCoefficients, fr: SurfaceFrames, v_air, omega, rho,
-                      one=None, act: SurfaceActuators | None = None, speed_of_sound=None):
+                      one=None, act: SurfaceActuators | None = None, speed_of_sound=None,
+                      wash=None):
     """Force and moment about the CG of a stack of surfaces (docs/model.md, equations
     3.1 and 3.6), as two 3-tuples of ``L``-shaped arrays.
 
     **Arguments:** `s`, `fr` with one element axis ``(n,)``; `v_air` (3 components
     ``L``) m/s, the air velocity relative to the CG in body axes; `omega` (3 components
     ``L``) rad/s; `rho` ``L`` kg/m^3; `one`: :func:`flightjax._physics.layout.keep`;
-    `act`, `speed_of_sound`: as :func:`surface_force_s` (YASim's terms).
+    `act`, `speed_of_sound`: as :func:`surface_force_s` (YASim's terms); `wash`:
+    ``(n_p, *L)`` m/s the propellers' far-wake velocity increases (docs/model.md,
+    equation 3.14), used where ``s.wash`` is set (the slipstream, equation 3.15).
 
     Each surface maps the body "twist" ``w = (v_air, -omega)`` to its air velocity
     ``u = K w`` and its force ``F`` back to the body loads ``K^T F`` with one 3 x 6 matrix
@@ -635,15 +731,27 @@ def surface_air_loads(s: SurfaceCoefficients, fr: SurfaceFrames, v_air, omega, r
     """
     lanes = jnp.shape(v_air[0])
     K = _surface_matrix(fr)
-    if K is not None:
-        w = jnp.stack([jnp.broadcast_to(x, lanes) for x in
-                       (v_air[0], v_air[1], v_air[2], -omega[0], -omega[1], -omega[2])])
-        u = jnp.einsum("jks,k...->js...", K, w)                   # (3, n, *L)
+    washed = s.wash is not None and wash is not None
+    W = _wash_matrix(fr, s.wash) if washed and K is not None else None
+    if K is not None and (W is not None or not washed):
+        rows = [v_air[0], v_air[1], v_air[2], -omega[0], -omega[1], -omega[2]]
+        Kw = K
+        if washed:  # the slipstream: more columns of K, the far-wake increases in w (3.15)
+            rows += [wash[p] for p in range(wash.shape[0])]
+            Kw = jnp.concatenate([K, W], axis=1)
+        w = jnp.stack([jnp.broadcast_to(x, lanes) for x in rows])
+        u = jnp.einsum("jks,k...->js...", Kw, w)                  # (3, n, *L)
     else:
         e, m = fr.e, fr.m
+        if washed:  # the slipstream's body velocity at each surface (3.15), (3, n, *L)
+            weights, direction = s.wash
+            d = [total(jnp.stack([weights[p] * (wash[p] * direction[i][p])[None]
+                                  for p in range(wash.shape[0])]))
+                 for i in range(3)]
         u = keep(jnp.stack([
             e[j][0] * v_air[0] + e[j][1] * v_air[1] + e[j][2] * v_air[2]
             - (m[j][0] * omega[0] + m[j][1] * omega[1] + m[j][2] * omega[2])
+            + ((e[j][0] * d[0] + e[j][1] * d[1] + e[j][2] * d[2]) if washed else 0.0)
             for j in range(3)]), one)
     F, moment = surface_force_s(s, u, rho, act, speed_of_sound)
     if K is not None:

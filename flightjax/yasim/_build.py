@@ -326,7 +326,10 @@ def _surface_stack(fields: dict) -> Surface:
     ``(n,)`` axis, validated where concrete (each surface, by the constructor's checks)."""
     concrete = all(is_concrete(x) for x in jax.tree.leaves(fields))
     template = Surface(np.zeros(3), np.eye(3), c0=1.0, flap_lift=0.1)  # extended = True
-    names = [f.name for f in dataclasses.fields(Surface) if f.name != "extended"]
+    names = [f.name for f in dataclasses.fields(Surface)
+             if f.name not in ("extended", "slipstream_term")]
+    # flightjax's slipstream (docs/model.md, section 3.10) is not YASim's: 0, not evaluated
+    fields = {"slipstream": jnp.zeros_like(jnp.asarray(fields["c0"])), **fields}
     leaves = [jnp.asarray(fields[n]) for n in names]
     stack = jax.tree.unflatten(jax.tree.structure(template), leaves)
     if concrete:
