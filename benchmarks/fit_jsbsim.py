@@ -71,15 +71,34 @@ HELD_OUT = [(40.0, 1500.0, "held C", HELD_C), (47.0, 300.0, "held D", HELD_D),
 #: The parameter groups, added in this order (patterns of fj.fit; one shared factor or
 #: offset per pattern). Positive coefficients are bounded to [1/5, 5] times the config's
 #: value (BOUND_FACTOR): a drag area or a lift slope outside that is not the same aircraft.
+#: The tail's and the fin's propeller slipstream coefficients (docs/model.md, section 3.10,
+#: a flightjax extension; JSBSim's c172p scales its elevator and rudder moments with the
+#: slipstream's dynamic pressure) are fitted with the pitch and the lateral group, from 0
+#: (the config has none: YASim's model) within SLIPSTREAM_BOUNDS.
 GROUPS = [
     ("lift, drag and thrust", ["wing*.c0", "wing*.cz", "wing*.cz0", "fuselage.c0",
                                "landing_gear.c0", "prop.J0", "prop.F0",
                                "prop.engine.power_sl"]),
-    ("pitch: tail and elevator", ["htail*.cz", "htail*.cz0", "htail*.control_gain[0]"]),
-    ("lateral-directional: fin, aileron, rudder", ["fin*.cz", "fin*.cz0",
-                                                   "wing*.control_gain[1]",
-                                                   "fin*.control_gain[2]"]),
+    ("pitch: tail, elevator and the tail's slipstream",
+     ["htail*.cz", "htail*.cz0", "htail*.control_gain[0]", "htail*.slipstream"]),
+    ("lateral-directional: fin, aileron, rudder and the fin's slipstream",
+     ["fin*.cz", "fin*.cz0", "wing*.control_gain[1]", "fin*.control_gain[2]",
+      "fin*.slipstream"]),
 ]
+SLIPSTREAM_BOUNDS = (0.0, 1.5)
+#: The held-out errors and the fitted model's pitch-moment residuals at JSBSim's trim
+#: without the slipstream: this script (``--no-slipstream``, the same fits without the
+#: two slipstream coefficients) at commit 586ce28, docs/fit-jsbsim.md of 2026-12-17.
+#: Pooled and worst held-out condition, 20 s and 5 s: airspeed m/s, altitude m, pitch
+#: deg, roll deg; dq/dt deg/s^2 and flightjax's trim elevator per condition (TRAIN +
+#: HELD_OUT; None: no trim).
+WITHOUT_SLIPSTREAM = {
+    "held 20 s": (2.93, 18.1, 2.23, 2.1), "worst 20 s": (4.85, 28.8, 2.61, 2.39),
+    "held 5 s": (1.04, 2.67, 1.33, 1.49), "worst 5 s": (1.42, 4.4, 2.05, 1.75),
+    "dq/dt": (1.77, 2.48, 2.64, 3.09, -0.258, 2.12, 2.39, 2.91),
+    "dr/dt": (-0.856, -0.405, 0.0139, 0.286, -1.01, -0.636, -0.229, 0.144),
+    "elevator": (-0.00872, -0.115, -0.215, None, 0.075, -0.097, -0.17, None),
+}
 BOUND_FACTOR = 5.0
 #: Iterations per fit (and per refit after holding a parameter at its prior) and the
 #: relative tolerance of the convergence test (the loss's and the step's stall).
@@ -104,6 +123,9 @@ def bounded(config, patterns):
     """:class:`fj.Param` of each pattern, bounded (positive coefficients) from the config."""
     out = []
     for p in patterns:
+        if p.endswith(".slipstream"):
+            out.append(fj.Param(p, bounds=SLIPSTREAM_BOUNDS))
+            continue
         space = fj.ParameterSpace(config, [p])
         if space.transforms[0] == "log":  # (a negative control gain: bounds negative)
             v = float(space.values(np.zeros(1))[0])
@@ -152,6 +174,45 @@ def equilibrium_residuals(aircraft, conditions, flights):
     return rows
 
 
+def before_after(held, trim_rows, residual_rows, res):
+    """The section comparing the fits without the slipstream coefficients
+    (:data:`WITHOUT_SLIPSTREAM`, stored) and with them (this run)."""
+    per, (p20, p5) = held
+    now = {"held 20 s": [getattr(p20, k) for k in GOAL_20S],
+           "worst 20 s": [max(getattr(f[0], k) for f in per) for k in GOAL_20S],
+           "held 5 s": [getattr(p5, k) for k in GOAL_20S],
+           "worst 5 s": [max(getattr(f[1], k) for f in per) for k in GOAL_20S]}
+    k = {n: res.values[res.names.index(n)] for n in ("htail*.slipstream", "fin*.slipstream")
+         if n in res.names}
+    lines = ["", "## Before/after the slipstream extension", "",
+             "The same fits without the two slipstream coefficients (`python "
+             "benchmarks/fit_jsbsim.py --no-slipstream`; the stored figures of commit "
+             "586ce28, 2026-12-17) and with them (this run; docs/model.md, section 3.10). "
+             "Fitted slipstream coefficients: "
+             + (", ".join(f"`{n}` = {v:.3g}" for n, v in k.items()) or "none") + ".", "",
+             "| held-out error | airspeed [m/s] | altitude [m] | pitch [deg] | roll [deg] |",
+             "|---|---|---|---|---|"]
+    for key in ("held 20 s", "worst 20 s", "held 5 s", "worst 5 s"):
+        name = key.replace("held", "pooled").replace("worst", "worst condition,")
+        cells = " | ".join(f"{fmt(a)} / {fmt(b)}" for a, b in
+                           zip(WITHOUT_SLIPSTREAM[key], now[key], strict=True))
+        lines.append(f"| {name}, before / after | {cells} |")
+    lines += ["", "At JSBSim's trimmed states with JSBSim's trim controls (the equilibrium "
+              "table above), before / after: the fitted model's pitch and yaw "
+              "accelerations, and flightjax's own trim elevator against JSBSim's.", "",
+              "| condition | dq/dt [deg/s^2] | dr/dt [deg/s^2] | trim elevator, JSBSim | "
+              "trim elevator, before / after |", "|---|---|---|---|---|"]
+    for i, ((v, h, js, ours), (_, _, acc)) in enumerate(zip(trim_rows, residual_rows,
+                                                             strict=True)):
+        old_e = WITHOUT_SLIPSTREAM["elevator"][i]
+        lines.append(f"| {v:g} m/s, {h:g} m | {fmt(WITHOUT_SLIPSTREAM['dq/dt'][i])} / "
+                     f"{fmt(acc[3])} | {fmt(WITHOUT_SLIPSTREAM['dr/dt'][i])} / "
+                     f"{fmt(acc[4])} | {fmt(js[2])} | "
+                     f"{'no trim' if old_e is None else fmt(old_e)} / "
+                     f"{'no trim' if isinstance(ours[2], str) else fmt(ours[2])} |")
+    return lines
+
+
 def fmt(x, digits=3):
     return x if isinstance(x, str) else f"{x:.{digits}g}"
 
@@ -163,11 +224,17 @@ def main() -> int:
     ap.add_argument("--segment", type=float, default=SEGMENT,
                     help=f"multiple-shooting segment length, s (default {SEGMENT:g}; another "
                     "value writes out/fit-jsbsim-segment<S>.md, not the docs)")
+    ap.add_argument("--no-slipstream", action="store_true",
+                    help="leave out the slipstream coefficients (the fits before the "
+                    "extension; writes out/fit-jsbsim-no-slipstream.md, not the docs)")
     args = ap.parse_args()
     groups = GROUPS[:2] if args.quick else GROUPS
+    if args.no_slipstream:
+        groups = [(name, [p for p in pats if not p.endswith(".slipstream")])
+                  for name, pats in groups]
     steps = 10 if args.quick else STEPS
     segment = args.segment
-    official = not args.quick and segment == SEGMENT
+    official = not args.quick and segment == SEGMENT and not args.no_slipstream
     cfg = fj.load_aircraft(ROOT / "configs" / "c172.toml")
     t0 = time.perf_counter()
     train, held = record(TRAIN, TRAIN_SECONDS), record(HELD_OUT, SECONDS)
@@ -202,7 +269,8 @@ def main() -> int:
     lines = ["# Fitting the C172-like config to JSBSim c172p flights at several conditions", "",
              f"Measured {datetime.date.today().isoformat()} with "
              f"`python benchmarks/fit_jsbsim.py{' --quick' if args.quick else ''}"
-             f"{f' --segment {segment:g}' if segment != SEGMENT else ''}` (float64; "
+             f"{f' --segment {segment:g}' if segment != SEGMENT else ''}"
+             f"{' --no-slipstream' if args.no_slipstream else ''}` (float64; "
              f"recording {t_rec:.0f} s, fits {t_fit:.0f} s on 2 cores).", "",
              doc[2].replace("\n", " "), "", doc[3].replace("\n", " "), "",
              "## Held-out prediction error against the goal", ""]
@@ -250,7 +318,8 @@ def main() -> int:
               "hands off.", "",
               "| condition | alpha [deg] | throttle | elevator | aileron | rudder |",
               "|---|---|---|---|---|---|"]
-    for v, h, js, ours in trims(aircraft, TRAIN + HELD_OUT, train + held):
+    trim_rows = trims(aircraft, TRAIN + HELD_OUT, train + held)
+    for v, h, js, ours in trim_rows:
         cells = " | ".join(f"{fmt(a, 3)} / {fmt(b, 3)}" for a, b in zip(js, ours, strict=True))
         lines.append(f"| {v:g} m/s, {h:g} m | {cells} |")
     lines += ["", "## The model at JSBSim's equilibrium", "",
@@ -261,10 +330,13 @@ def main() -> int:
               "| condition | du/dt [m/s^2] | dw/dt [m/s^2] | dp/dt [deg/s^2] | dq/dt [deg/s^2] "
               "| dr/dt [deg/s^2] |", "|---|---|---|---|---|---|"]
     conds, fls = TRAIN + HELD_OUT, train + held
+    residual_rows = equilibrium_residuals(aircraft, conds, fls)
     for (v, h, a), (_, _, b) in zip(equilibrium_residuals(cfg.aircraft, conds, fls),
-                                    equilibrium_residuals(aircraft, conds, fls), strict=True):
+                                    residual_rows, strict=True):
         cells = " | ".join(f"{x:.3g} / {y:.3g}" for x, y in zip(a, b, strict=True))
         lines.append(f"| {v:g} m/s, {h:g} m | {cells} |")
+    if not args.no_slipstream:  # (the stored figures are the full run's: --quick checks)
+        lines += before_after(after["held"], trim_rows, residual_rows, results[-1])
     res = results[-1]
     lines += ["", "## Fitted parameters (last stage)", "", "```", res.table(), "```", ""]
     if res.warnings:
@@ -273,7 +345,8 @@ def main() -> int:
         lines += ["The fitted aircraft is saved as `docs/c172-fitted-to-jsbsim.toml`.", ""]
     text = "\n".join(lines)
     out = (ROOT / "docs" / "fit-jsbsim.md" if official else ROOT / "out" / (
-        "fit-jsbsim-quick.md" if args.quick else f"fit-jsbsim-segment{segment:g}.md"))
+        "fit-jsbsim-quick.md" if args.quick else "fit-jsbsim-no-slipstream.md"
+        if args.no_slipstream else f"fit-jsbsim-segment{segment:g}.md"))
     out.parent.mkdir(exist_ok=True)
     out.write_text(text)
     print(text)
