@@ -194,9 +194,9 @@ def trim_solve(aircraft: Aircraft, airspeed, altitude, climb_angle=0.0, heading=
     n = z_init.shape[0]
     carry = _lm.start(z_init, 1e-3, (jnp.eye(n, dtype=dtype), jnp.zeros(n, dtype),
                                      jnp.full(n, jnp.inf, dtype), jnp.zeros((n, n), dtype)))
-    carry = _lm.iterate(carry, evaluate, linear, rtol, rtol,  # evaluates the start
-                        damping=_DAMPING)
-    carry, iters = jax.lax.while_loop(cond, body, (carry, jnp.asarray(0)))
+    # the loop's first pass only evaluates the start (k = -1: not counted as an
+    # iteration); one copy of the Jacobian's program, not a second one before the loop
+    carry, iters = jax.lax.while_loop(cond, body, (carry, jnp.asarray(-1)))
     z_star = carry.x
     z_star = jax.lax.stop_gradient(z_star)
     # Implicit-function correction: value ~ z*, derivative -J^+ dr/dp, with the Jacobian
