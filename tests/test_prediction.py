@@ -70,6 +70,7 @@ def test_windows_match_one_simulation_per_window(twin):
     assert "altitude" in str(both) and "4 prediction(s) of 1 s" in str(both)
 
 
+@pytest.mark.slow  # the suite's time (another compile of the windows)
 def test_error_grows_with_the_horizon(twin):
     ac, clean = twin
     wrong = eqx.tree_at(lambda a: a.surfaces.c0, ac, ac.surfaces.c0 * 1.2)

@@ -10,6 +10,10 @@ import pytest
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
+# in the slow set (the suite's time: ~3 min of compiles in its fresh float32 process);
+# each of its steps has a default test (trim, simulate, grad through simulate, a vmapped
+# fleet, simulate_batch against vmap(simulate))
+@pytest.mark.slow
 def test_readme_example_runs():
     text = (ROOT / "README.md").read_text()
     code = re.search(r"```python\n(.*?)```", text, re.S).group(1)

@@ -196,6 +196,9 @@ def test_the_derivative_has_finite_gradients_at_the_singular_points(c172, case):
         assert np.all(np.isfinite(np.asarray(x))), case
 
 
+# in the slow set (the suite's time): the two layouts' derivatives against the oracle are
+# test_kernel_oracle's slipstream tests
+@pytest.mark.slow
 def test_a_batch_of_slipstream_coefficients_equals_one_at_a_time(c172):
     """Per-aircraft coefficients (the elementwise path), and a shared washed aircraft
     with shared controls (the matrix-product path), against one aircraft at a time; and

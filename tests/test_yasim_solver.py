@@ -133,15 +133,10 @@ def _with_figures(n0, values):
     return n0
 
 
-@needs_corpus
-def test_gradients_of_the_solution_match_finite_differences():
-    """d(solution)/d(file numbers) by forward (jacfwd) and reverse (jacrev) mode against
-    central differences of the solve: the cruise speed and altitude, the approach speed and
-    angle of attack, the empty mass, the wing root's chord (its area) and its stall peak.
-    Compared as elasticities (each input's relative change; the drag factor and the lift
-    ratio relative, the angles and the elevator absolute). The step, 1e-4 of each number,
-    keeps the truncation error near 1e-8 and the root's error (residuals ~1e-13 times a
-    condition number ~1e3) far below; the derivatives agree to 2e-4 of the largest."""
+def _solution_derivatives():
+    """The solve of dhc2W as a function of the file numbers of :data:`FIGURES`: the
+    function, the numbers, the solution, the central differences (step 1e-4 of each
+    number) and the elasticity scales (rows, columns)."""
     model = model_of("dhc2__dhc2W")
     n0 = jax.tree.map(jnp.asarray, model.numbers)
 
@@ -150,23 +145,50 @@ def test_gradients_of_the_solution_match_finite_differences():
 
     v0 = jnp.stack([getattr(n0, g)[k] if i is None else getattr(n0, g)[k][i]
                     for g, k, i in FIGURES])
-    J_fwd = np.asarray(jax.jacfwd(vec)(v0))
-    J_rev = np.asarray(jax.jacrev(vec)(v0))
     x0 = np.asarray(vec(v0))
     h = 1e-4 * np.abs(np.asarray(v0))
     J_fd = np.stack([(np.asarray(vec(v0.at[k].add(h[k]))) - np.asarray(vec(v0.at[k].add(-h[k]))))
                      / (2 * h[k]) for k in range(len(FIGURES))], axis=1)
     row = np.array([abs(x0[0]), abs(x0[1]), 1.0, 1.0, 1.0])[:, None]
     col = np.abs(np.asarray(v0))[None, :]
-    E_fwd, E_fd, E_rev = (J * col / row for J in (J_fwd, J_fd, J_rev))
-    assert np.all(np.isfinite(E_fwd))
-    np.testing.assert_allclose(E_fwd, E_fd, atol=2e-4 * np.abs(E_fd).max())
-    np.testing.assert_allclose(E_rev, E_fwd, rtol=1e-9, atol=1e-12 * np.abs(E_fwd).max())
+    return vec, v0, J_fd, row, col
+
+
+@needs_corpus
+def test_gradients_of_the_solution_match_finite_differences():
+    """d(solution)/d(file numbers) by reverse mode (jacrev: the solver's implicit-function
+    custom_jvp, linearised and transposed) against central differences of the solve: the
+    cruise speed and altitude, the approach speed and angle of attack, the empty mass, the
+    wing root's chord (its area) and its stall peak. Compared as elasticities (each
+    input's relative change; the drag factor and the lift ratio relative, the angles and
+    the elevator absolute). The step, 1e-4 of each number, keeps the truncation error near
+    1e-8 and the root's error (residuals ~1e-13 times a condition number ~1e3) far below;
+    the derivatives agree to 2e-4 of the largest. Forward mode against reverse mode:
+    :func:`test_forward_and_reverse_derivatives_of_the_solution_agree` (slow set)."""
+    vec, v0, J_fd, row, col = _solution_derivatives()
+    J_rev = np.asarray(jax.jacrev(vec)(v0))
+    E_rev, E_fd = (J * col / row for J in (J_rev, J_fd))
+    assert np.all(np.isfinite(E_rev))
+    np.testing.assert_allclose(E_rev, E_fd, atol=2e-4 * np.abs(E_fd).max())
     # physics: a faster published cruise needs less drag for the same thrust, and less AoA;
     # a heavier aircraft needs more lift (the lift ratio rises)
     assert J_fd[0, 0] < 0 and J_fd[2, 0] < 0 and J_fd[1, 4] > 0
     # every number moves the solution (each column is a real dependence)
     assert np.all(np.abs(E_fd).max(axis=0) > 1e-6)
+
+
+@needs_corpus
+@pytest.mark.slow  # the suite's time: a third compile of the solve's derivative (~45 s)
+def test_forward_and_reverse_derivatives_of_the_solution_agree():
+    """jacfwd (the custom_jvp rule itself) against central differences and against
+    jacrev, to rounding (the same linear map evaluated in the two modes)."""
+    vec, v0, J_fd, row, col = _solution_derivatives()
+    J_fwd = np.asarray(jax.jacfwd(vec)(v0))
+    J_rev = np.asarray(jax.jacrev(vec)(v0))
+    E_fwd, E_fd, E_rev = (J * col / row for J in (J_fwd, J_fd, J_rev))
+    assert np.all(np.isfinite(E_fwd))
+    np.testing.assert_allclose(E_fwd, E_fd, atol=2e-4 * np.abs(E_fd).max())
+    np.testing.assert_allclose(E_rev, E_fwd, rtol=1e-9, atol=1e-12 * np.abs(E_fwd).max())
 
 
 @needs_corpus
@@ -246,6 +268,7 @@ def test_tables_with_flightjax_solution_match_the_tool(name):
 
 
 @needs_corpus
+@pytest.mark.slow  # the suite's time; the CLI's layout: test_yasim_tables
 def test_the_cli_test_report_prints_flightjax_solution():
     """``flightjax yasim FILE -test`` without ``--solution``: the tool's report layout with
     flightjax's solution (within the tolerances of the tool's) and its iterations."""
