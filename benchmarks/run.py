@@ -1,6 +1,7 @@
 """flightjax speed and scale, measured side by side in one run.
 
-    python benchmarks/run.py                 # ~7 min on 2 cores; writes docs/performance.md
+    python benchmarks/run.py                 # ~8 min on 2 cores; writes its part of
+                                             # docs/performance.md (between markers)
     python benchmarks/run.py --quick         # ~4 min, smaller sizes (a smoke run)
 
 Every section runs in its own fresh interpreter (so that the device count can differ and
@@ -666,8 +667,6 @@ def _report(res, args, wall):
     speedup = two["steps_per_s"] / one["steps_per_s"]
     lines = []
     w = lines.append
-    w("# Performance")
-    w("")
     w(f"Measured {res['date']} with `python benchmarks/run.py{' --quick' if args.quick else ''}`"
       f" ({wall / 60:.1f} min) on {res['machine']['cpus']} vCPU "
       f"({res['machine']['cpu']}, {ghz:.1f} GHz, AVX-512), no GPU; "
@@ -1006,6 +1005,26 @@ two processes (`devices=2`) equals the one-process fit to 1e-10.
 """
 
 
+#: The markers of this script's part of its output file: a run rewrites what lies between
+#: them and keeps the rest (the hand-written sections of docs/performance.md).
+BEGIN = "<!-- benchmarks/run.py: from here to the end marker, written by each run -->"
+END = "<!-- benchmarks/run.py: end -->"
+
+
+def splice(old: str | None, generated: str, path="the output") -> str:
+    """The output file's text with `generated` between :data:`BEGIN` and :data:`END`: a new
+    file is a title and the block; an existing one keeps everything outside its markers,
+    and one without them is refused (rather than overwriting what someone wrote)."""
+    block = f"{BEGIN}\n\n{generated.strip()}\n\n{END}"
+    if old is None:
+        return f"# Performance\n\n{block}\n"
+    i, j = old.find(BEGIN), old.find(END)
+    if i < 0 or j < i:
+        raise SystemExit(f"{path}: no '{BEGIN}' ... '{END}' markers; add them around the "
+                         "part this script may rewrite, or pass --out to another file")
+    return old[:i] + block + old[j + len(END):]
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--quick", action="store_true", help="smaller sizes (a smoke run)")
@@ -1060,7 +1079,7 @@ def main(argv=None):
     wall = time.perf_counter() - t0
     out = pathlib.Path(args.out)
     text, targets = _report(res, args, wall)
-    out.write_text(text)
+    out.write_text(splice(out.read_text() if out.exists() else None, text, out))
     _plot(res["forward"], res["devices"][1], res["jsbsim"], out.with_suffix(".png"))
     if args.json:
         pathlib.Path(args.json).write_text(json.dumps(res, indent=1))

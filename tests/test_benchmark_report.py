@@ -1,0 +1,41 @@
+"""benchmarks/run.py rewrites only its own part of docs/performance.md."""
+
+import importlib.util
+import pathlib
+
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def run():
+    spec = importlib.util.spec_from_file_location("benchmarks_run", ROOT / "benchmarks" / "run.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)  # defines functions only: nothing runs on import
+    return module
+
+
+def test_a_run_keeps_the_hand_written_sections(run):
+    old = (f"# Performance\n\nintro by hand\n\n{run.BEGIN}\n\nold figures\n\n{run.END}\n\n"
+           "## Measured by hand\n\nkept\n")
+    new = run.splice(old, "## Forward rollouts\n\nnew figures\n")
+    assert "old figures" not in new and "new figures" in new
+    assert new.startswith("# Performance\n\nintro by hand\n\n")
+    assert new.endswith(f"{run.END}\n\n## Measured by hand\n\nkept\n")
+    assert run.splice(new, "## Forward rollouts\n\nnew figures\n") == new  # idempotent
+
+
+def test_a_new_file_gets_a_title_and_a_file_without_markers_is_refused(run):
+    assert run.splice(None, "figures").startswith(f"# Performance\n\n{run.BEGIN}")
+    with pytest.raises(SystemExit, match="no .* markers"):
+        run.splice("# Performance\n\nsomeone's notes\n", "figures", "docs/performance.md")
+
+
+def test_the_repository_page_has_the_markers_once(run):
+    text = (ROOT / "docs" / "performance.md").read_text()
+    assert text.count(run.BEGIN) == 1 and text.count(run.END) == 1
+    assert text.index(run.BEGIN) < text.index(run.END)
+    # the hand-written sections lie outside the generated part
+    tail = text[text.index(run.END):]
+    assert "## Before and after the one-kernel change" in tail
