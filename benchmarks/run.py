@@ -6,7 +6,8 @@
 
 Every section runs in its own fresh interpreter (so that the device count can differ and
 the peak memory of one does not spill into the next); the parent collects the JSON each
-prints and writes the table, the plot (docs/performance.png) and the targets of issue 7.
+prints and writes the table, the plot (docs/performance.png) and the targets of issues 19
+and 7 (`--from-json FILE` re-writes the report of a run saved with `--json FILE`).
 
 Measured, all float32 on the bundled C172-like config trimmed at 55 m/s, 1000 m, dt = 1/120 s:
 
@@ -659,7 +660,6 @@ def _report(res, args, wall):
     nominal = res["machine"]["cpus"] * 2 * 16 * 2 * ghz
     b_fl = fl["batch"]
     achieved = fl["flops_per_aircraft_step"] * by_b[b_fl]["fast_steps_per_s"] / 1e9
-    ratio_rows = [r for r in gr["rows"] if "ratio" in r]
     mem = {}
     for r in gr["rows"]:
         mem.setdefault(r["n_steps"], {})[r["checkpoint_every"]] = r
@@ -755,10 +755,12 @@ def _report(res, args, wall):
       + " (forward: " + ", ".join(f"`{k}` {100 * t / f_['kernel_s']:.0f} %"
                                   for k, t in f_["top_kinds"][:4]) + ").")
     w("")
-    w("`_keep` marks a value materialised once instead of recomputed in every consumer "
-      "(the stage inputs and surface air velocities: the kernel that computes it is "
-      "attributed to it); `_K_times` / `_K_transpose_times` are the surface matrix "
-      "products (XLA runs them as YNNPACK GEMMs); `_matvec` the body-to-world rotations.")
+    w("`layout.py:keep` marks a value materialised once instead of recomputed in every "
+      "consumer (the stage inputs, the surface air velocities and loads: the kernel that "
+      "computes it is attributed to it); `surface.py:_surface_matrix` and "
+      "`surface_air_loads` hold the surface matrix products ``u = K w`` and ``K^T F`` (XLA "
+      "runs them as dot kernels); `surface_force_s` and `stall_factor_s` the surface force "
+      "and stall arithmetic; `?` kernels without a source frame (copies, loop bookkeeping).")
     w("")
     w("## Cost per aircraft-step")
     w("")
@@ -844,11 +846,13 @@ def _report(res, args, wall):
       f"run {cli[0]['wall_s']:.1f} s wall) the first time, {cli[1]['compile_s']:.2f} s "
       f"(loaded from the cache, run {cli[1]['wall_s']:.1f} s wall) the second.")
     w("")
-    w("## Against the targets of issue 7")
+    w("## Against the targets")
+    w("")
+    w("Issue 19's targets (one aircraft, the gradient, batch 4096), then issue 7's. "
+      "JSBSim is `c172x` stepped alone in the same run.")
     w("")
     b4 = by_b.get(4096)
     b1 = by_b.get(1)
-    rt = ratio_rows[0] if ratio_rows else {}
     ns = sorted(mem)
     gsq = [mem[n][max(k for k in mem[n] if k)]["grad_temp_bytes"] for n in ns]
     gfull = [mem[n][None]["grad_temp_bytes"] for n in ns]
@@ -859,19 +863,26 @@ def _report(res, args, wall):
         return "met" if ok else "**missed**"
 
     targets = []
+    if b1:
+        r1 = b1["fast_steps_per_s"] / single
+        targets.append(("one aircraft, batch 1 (issue 19)",
+                        ">= 2x JSBSim single (moonshot and issue 7: 3x)",
+                        f"{r1:.2f}x ({b1['fast_steps_per_s']:.3g} steps/s)", met(r1 >= 2)))
+    for r in sorted((r for r in gr["rows"] if "ratio" in r and r["checkpoint_every"] is None),
+                    key=lambda r: r["n_steps"])[:1]:
+        targets.append((f"gradient, batch {gr['batch']}, {r['n_steps']} steps (issue 19)",
+                        "<= 3x forward", f"{r['ratio']:.2f}x", met(r["ratio"] <= 3)))
+    bb = gr.get("big_batch")
+    if bb:
+        targets.append((f"gradient, batch {bb['batch']}, {bb['n_steps']} steps (issue 19)",
+                        "<= 3x forward", f"{bb['ratio']:.2f}x", met(bb["ratio"] <= 3)))
     if b4:
-        targets.append(("forward, batch 4096", ">= 1e7 aircraft-steps/s (~100x JSBSim)",
-                        f"{b4['fast_steps_per_s']:.3g} ({b4['fast_steps_per_s'] / single:.0f}x)",
-                        met(b4["fast_steps_per_s"] >= 1e7)))
+        r4 = b4["fast_steps_per_s"] / single
+        targets.append(("batch 4096 (issue 19)", ">= 100x JSBSim single (issue 7: 1e7/s)",
+                        f"{r4:.0f}x ({b4['fast_steps_per_s']:.3g} aircraft-steps/s)",
+                        met(r4 >= 100)))
     targets.append(("share of FLOP peak", ">= 15 %", f"{100 * achieved / nominal:.1f} %",
                     met(achieved / nominal >= 0.15)))
-    if b1:
-        targets.append(("batch 1", ">= 3x JSBSim single",
-                        f"{b1['fast_steps_per_s'] / single:.2f}x",
-                        met(b1["fast_steps_per_s"] >= 3 * single)))
-    if rt:
-        targets.append((f"gradient of {rt['n_steps']}-step loss", "<= 3x forward",
-                        f"{rt['ratio']:.2f}x", met(rt["ratio"] <= 3)))
     growth = gsq[-1] / gsq[0]
     horizon = ns[-1] / ns[0]
     targets.append(("gradient memory", f"grows <= sqrt(horizon) (x{horizon ** 0.5:.0f} over "
@@ -917,13 +928,18 @@ def _profile_figures(res, single):
     p1, p4 = res["profile"]["rows"][0], res["profile"]["rows"][-1]
     us1 = 1e6 * p1["wall_s"] / p1["n_steps"]
     pk1 = us1 / p1["kernels_per_step"]
-    need1 = 1e6 / (3 * single)
+    need1 = 1e6 / (2 * single)
+
+    def shares(row, n):
+        return ", ".join(f"`{src}` {100 * t / row['kernel_s']:.0f} %"
+                         for src, t in row["top_sources"][:n])
     n_chunks = max(1, p4["batch"] // p4["chunk"])
     return {"k1": p1["kernels_per_step"], "pk1": pk1, "us1": us1, "ns1": 1e6 / us1,
             "js": single,
             "need1": need1, "nk": need1 / pk1, "b4": p4["batch"],
             "k4": p4["kernels_per_step"], "kc": p4["kernels_per_step"] / n_chunks,
-            "chunk": p4["chunk"], "share4": 100 * p4["kernel_s"] / p4["loop_span_s"], **grad}
+            "chunk": p4["chunk"], "share4": 100 * p4["kernel_s"] / p4["loop_span_s"],
+            "top4": shares(p4, 4), "topg": shares(pg["gradient"], 4), **grad}
 
 
 LIMITS = """\
@@ -944,25 +960,22 @@ LIMITS = """\
 - **One aircraft (batch 1): the number of kernels.** The profile above: one RK4 step of
   one aircraft is {k1:.0f} kernel launches of {pk1:.2f} us each on average (untraced),
   {us1:.1f} us a step ({ns1:.3g} steps/s in that run). The 20 surfaces are the only vector lanes, so
-  each kernel does a few dozen FLOP and the launch, not the arithmetic, is the cost. 3x
-  JSBSim ({js:.3g} steps/s) would need {need1:.1f} us a step, i.e. about
+  each kernel does a few dozen FLOP and the launch, not the arithmetic, is the cost. 2x
+  JSBSim (issue 19; {js:.3g} steps/s alone) would need {need1:.1f} us a step, i.e. about
   {nk:.0f} kernels at that cost: the step would have to be fused into a few kernels,
   which XLA:CPU's fusion (no multi-output fusion, reductions and matrix products as
   separate kernels) does not do for this graph.
 - **Many aircraft (batch {b4}): kernel time.** {k4:.0f} kernels per step ({kc:.0f} per
   chunk of {chunk} lanes), {share4:.0f} % of the traced loop inside them, the rest launch
-  gaps; the largest shares are the materialised stage values and surface air velocities
-  (`_keep`), the surface force arithmetic (`_surface_loads`) and the matrix products
-  (`_K_times`, `_K_transpose_times`). No single kernel dominates: the time is spread
+  gaps; the largest shares by source: {top4}. No single kernel dominates: the time is spread
   over hundreds of fused elementwise loops, each streaming a few 512-lane rows in and
   out for a few FLOP per element. Whether those loops are bound by memory traffic or by
   the polynomial code of the transcendentals, this profile does not resolve.
 - **Gradients.** The profile: the value and gradient run {gk:.0f} kernels per step
-  against the forward pass's {fk:.0f}, and take {gr:.1f}x its time on one device. About
-  half the gradient's kernel time is the transposed surface arithmetic
-  (`_surface_loads`: under reverse mode each `where` of the stall cases becomes a select
-  of cotangents and each slice of a stacked value a pad), a quarter the rest of the
-  derivative.
+  against the forward pass's {fk:.0f}, and take {gr:.1f}x its time on one device. The
+  gradient's kernel time by source: {topg}; the surface arithmetic's share is the
+  transposed stall cases and slices (under reverse mode each `where` of the stall cases
+  becomes a select of cotangents and each slice of a stacked value a pad).
   {big}With
   `checkpoint_every` the forward is recomputed once more (the K column). Before the RK4
   stages became one loop the ratio was 2.9x, but the gradient took 22-35 s to compile;
@@ -977,12 +990,11 @@ SCALING_OUT = """\
 `"batch"` (over as many as keep `MIN_AIRCRAFT_PER_DEVICE` aircraft on each; `devices=`
 picks a number or a list); `polar_batch` does the same on accelerators and across hosts
 (one device on a CPU host, see "Stall sweep"); `fit` splits an output-error fit's
-segments when `devices=` asks for it. On a CPU host,
-importing flightjax asks JAX for one CPU device per usable core, unless the count was
-chosen already or JAX has started; to choose it yourself, before JAX starts:
+segments when `devices=` asks for it. Importing flightjax changes nothing in JAX: a CPU
+host has JAX's one CPU device unless you ask for more, once, before JAX runs anything:
 
-    FLIGHTJAX_CPU_DEVICES=1 python my_script.py   # JAX's single CPU device (or =N for N)
-    # or in Python: import flightjax as fj; fj.configure_cpu_devices(4)
+    import flightjax as fj; fj.configure_cpu_devices()   # one per usable core (or N)
+    FLIGHTJAX_CPU_DEVICES=4 python my_script.py            # the same from the environment
 
 Across hosts, start the same script in every process with JAX's own runtime; the mesh then
 spans every process's devices and each process passes the same (host) inputs:
@@ -1030,8 +1042,18 @@ def main(argv=None):
     p.add_argument("--quick", action="store_true", help="smaller sizes (a smoke run)")
     p.add_argument("--out", default=str(ROOT / "docs" / "performance.md"))
     p.add_argument("--json", default=None, help="also write the raw results here")
+    p.add_argument("--from-json", default=None, metavar="FILE",
+                   help="write the report of a run saved with --json (measures nothing)")
     p.add_argument("--worker", nargs=2, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
+    if args.from_json:
+        res = json.loads(pathlib.Path(args.from_json).read_text())
+        out = pathlib.Path(args.out)
+        text, _ = _report(res, args, res["wall_s"])
+        out.write_text(splice(out.read_text() if out.exists() else None, text, out))
+        _plot(res["forward"], res["devices"][1], res["jsbsim"], out.with_suffix(".png"))
+        print(f"wrote {out} from {args.from_json}", file=sys.stderr)
+        return
     if args.worker:
         name, kw = args.worker
         if "xla_force_host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
@@ -1077,6 +1099,7 @@ def main(argv=None):
         res["cli"] = [_cli_compile(pathlib.Path(tmp) / "cache", pathlib.Path(tmp) / "o.csv")
                       for _ in range(2)]
     wall = time.perf_counter() - t0
+    res["wall_s"] = wall
     out = pathlib.Path(args.out)
     text, targets = _report(res, args, wall)
     out.write_text(splice(out.read_text() if out.exists() else None, text, out))
