@@ -135,9 +135,11 @@ def as_surface(p):
     fields = [p[k] for k in p]
     s = eqx.tree_at(lambda s: [getattr(s, k) for k in p], one, [jnp.asarray(x) for x in fields])
     n = len(np.asarray(p["c0"]))
-    # YASim's terms (not in the reference's dict) at their neutral values, one per surface
-    return eqx.tree_at(lambda s: [getattr(s, k) for k in YASIM_TERMS], s,
-                       [jnp.full(n, v) for v in YASIM_TERMS.values()])
+    # YASim's terms and the slipstream coefficient (not in the reference's dict) at their
+    # neutral values, one per surface
+    neutral = {**YASIM_TERMS, "slipstream": 0.0}
+    return eqx.tree_at(lambda s: [getattr(s, k) for k in neutral], s,
+                       [jnp.full(n, v) for v in neutral.values()])
 
 
 _force_batch = jax.jit(jax.vmap(surface_force))
