@@ -27,6 +27,22 @@ def is_concrete(x) -> bool:
     return not isinstance(x, jax.core.Tracer)
 
 
+_JITTED: dict = {}
+
+
+def concrete_jit(fn, *args, **static):
+    """``fn(*args, **static)``: compiled as one program when every array argument is
+    concrete (a constructor's arithmetic, op by op, would compile one small program per
+    operation: loading the C172 config compiled 76), else traced inline (under ``jit``,
+    ``vmap`` or a gradient). `static` are hashable keyword arguments."""
+    if not all(is_concrete(x) for x in jax.tree.leaves(args)):
+        return fn(*args, **static)
+    key = (fn, tuple(sorted(static)))
+    if key not in _JITTED:
+        _JITTED[key] = jax.jit(fn, static_argnames=tuple(sorted(static)))
+    return _JITTED[key](*args, **static)
+
+
 def float_dtype():
     """The default float dtype: float32, or float64 when JAX's x64 mode is on."""
     return jnp.result_type(float)

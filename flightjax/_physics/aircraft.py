@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._validation import InputError, as_array, is_concrete, require_positive
+from .._validation import InputError, as_array, concrete_jit, is_concrete, require_positive
 from .engine import ENGINE_CLASSES
 from .jet import Jet
 from .mass import MassProperties, _mass_properties
@@ -108,7 +108,8 @@ class Aircraft(eqx.Module):
     def checked(self) -> Aircraft:
         """Validate the whole aircraft (concrete values only) and return it."""
         if is_concrete(self.masses) and is_concrete(self.mass_positions_b):
-            mp = self.mass_properties()
+            mp = concrete_jit(_mass_properties, self.masses, self.mass_positions_b,
+                       self.inertia_offset_b)
             inertia = np.asarray(mp.inertia_b, dtype=float)
             if not np.all(np.isfinite(inertia)):
                 raise InputError(

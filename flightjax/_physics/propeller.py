@@ -245,7 +245,7 @@ class Propeller(eqx.Module):
             from .atmosphere import isa
 
             alt = v.as_array(f"{name}.altitude_cruise", altitude_cruise, ())
-            rho = isa(alt).density
+            rho = v.concrete_jit(isa, alt).density
         else:
             rho = v.as_array(f"{name}.density_cruise", density_cruise, ())
         v.require_positive(f"{name}.density_cruise", rho)

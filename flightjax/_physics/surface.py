@@ -89,6 +89,17 @@ def with_slipstream_term(surface, on: bool = True):
     return _with_flags(surface, slipstream_term=on)
 
 
+def _axes_from_angles(i, d, s):
+    """``R_s = Rx(-dihedral) Rz(sweep) R0 Ry_s(incidence)`` (:meth:`Surface.from_angles`)."""
+    dt = i.dtype
+    r0 = jnp.diag(jnp.array([1.0, -1.0, -1.0], dtype=dt))
+    ex, ez = jnp.array([1.0, 0.0, 0.0], dtype=dt), jnp.array([0.0, 0.0, 1.0], dtype=dt)
+    incid = axis_angle_matrix(jnp.array([0.0, 1.0, 0.0], dtype=dt), -i)  # about y_s
+    rx = axis_angle_matrix(ex, -d)
+    rz = axis_angle_matrix(ez, s)
+    return rx @ rz @ r0 @ incid
+
+
 def _arr(name, x, shape):
     # A tuple holding tracers (a constructor under vmap) is stacked first so that
     # as_array sees one traced array.
@@ -362,13 +373,8 @@ class Surface(eqx.Module):
         i = _arr(f"{name}.incidence", incidence, ())
         d = _arr(f"{name}.dihedral", dihedral, ())
         s = _arr(f"{name}.sweep", sweep, ())
-        dt = i.dtype
-        r0 = jnp.diag(jnp.array([1.0, -1.0, -1.0], dtype=dt))
-        ex, ez = jnp.array([1.0, 0.0, 0.0], dtype=dt), jnp.array([0.0, 0.0, 1.0], dtype=dt)
-        incid = axis_angle_matrix(jnp.array([0.0, 1.0, 0.0], dtype=dt), -i)  # about y_s
-        rx = axis_angle_matrix(ex, -d)
-        rz = axis_angle_matrix(ez, s)
-        return cls(position_b, rx @ rz @ r0 @ incid, name=name, **coefficients)
+        return cls(position_b, val.concrete_jit(_axes_from_angles, i, d, s), name=name,
+                   **coefficients)
 
     @staticmethod
     def stack(surfaces: Sequence[Surface]) -> Surface:
