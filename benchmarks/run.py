@@ -648,7 +648,7 @@ def _fmt(x, p=3):
     return f"{x:.{p}g}" if isinstance(x, float) else str(x)
 
 
-def _report(res, args, wall):
+def _report(res):
     fw, jsb, fl, gr, sw, dev, cli = (res[k] for k in ("forward", "jsbsim", "flops",
                                                        "gradient", "sweep", "devices",
                                                        "cli"))
@@ -667,8 +667,9 @@ def _report(res, args, wall):
     speedup = two["steps_per_s"] / one["steps_per_s"]
     lines = []
     w = lines.append
-    w(f"Measured {res['date']} with `python benchmarks/run.py{' --quick' if args.quick else ''}`"
-      f" ({wall / 60:.1f} min) on {res['machine']['cpus']} vCPU "
+    w(f"Measured {res['date']} with `python benchmarks/run.py"
+      f"{' --quick' if res['quick'] else ''}` ({res['wall_s'] / 60:.1f} min) "
+      f"on {res['machine']['cpus']} vCPU "
       f"({res['machine']['cpu']}, {ghz:.1f} GHz, AVX-512), no GPU; "
       f"Python {res['machine']['python']}, jax {res['machine']['jax']}, "
       f"jsbsim {jsb.get('jsbsim_version', 'absent')}. Everything below comes from that one "
@@ -1037,6 +1038,16 @@ def splice(old: str | None, generated: str, path="the output") -> str:
     return old[:i] + block + old[j + len(END):]
 
 
+def _write_report(res: dict, path) -> tuple[pathlib.Path, str]:
+    """Write the report of the results `res` into its part of `path` (:func:`splice`) and
+    the plot beside it; returns the path and the report's text."""
+    out = pathlib.Path(path)
+    text, _ = _report(res)
+    out.write_text(splice(out.read_text() if out.exists() else None, text, out))
+    _plot(res["forward"], res["devices"][1], res["jsbsim"], out.with_suffix(".png"))
+    return out, text
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--quick", action="store_true", help="smaller sizes (a smoke run)")
@@ -1048,10 +1059,8 @@ def main(argv=None):
     args = p.parse_args(argv)
     if args.from_json:
         res = json.loads(pathlib.Path(args.from_json).read_text())
-        out = pathlib.Path(args.out)
-        text, _ = _report(res, args, res["wall_s"])
-        out.write_text(splice(out.read_text() if out.exists() else None, text, out))
-        _plot(res["forward"], res["devices"][1], res["jsbsim"], out.with_suffix(".png"))
+        res.setdefault("quick", False)  # (runs saved before the flag was recorded)
+        out, _ = _write_report(res, args.out)
         print(f"wrote {out} from {args.from_json}", file=sys.stderr)
         return
     if args.worker:
@@ -1065,7 +1074,7 @@ def main(argv=None):
     t0 = time.perf_counter()
     import jax
 
-    res = {"date": datetime.date.today().isoformat(),
+    res = {"date": datetime.date.today().isoformat(), "quick": q,
            "machine": {"cpus": os.cpu_count(), "cpu": platform.processor() or
                        _cpu_name(), "ghz": _ghz(), "python": platform.python_version(),
                        "jax": jax.__version__}}
@@ -1098,12 +1107,8 @@ def main(argv=None):
     with tempfile.TemporaryDirectory() as tmp:
         res["cli"] = [_cli_compile(pathlib.Path(tmp) / "cache", pathlib.Path(tmp) / "o.csv")
                       for _ in range(2)]
-    wall = time.perf_counter() - t0
-    res["wall_s"] = wall
-    out = pathlib.Path(args.out)
-    text, targets = _report(res, args, wall)
-    out.write_text(splice(out.read_text() if out.exists() else None, text, out))
-    _plot(res["forward"], res["devices"][1], res["jsbsim"], out.with_suffix(".png"))
+    res["wall_s"] = time.perf_counter() - t0
+    out, text = _write_report(res, args.out)
     if args.json:
         pathlib.Path(args.json).write_text(json.dumps(res, indent=1))
     print(text)
