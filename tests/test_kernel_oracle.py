@@ -35,6 +35,48 @@ def _oracle_one(ac, s, c, w):
     return oracle.state_derivative(ac, ac.mass_properties(), s, c, w)
 
 
+def _direction(ac, rng):
+    """A random tangent of every inexact coefficient of `ac`, zero along YASim's surface
+    terms and propeller fields: the oracle has the note's law only."""
+    dac = jax.tree.map(lambda x: jnp.asarray(rng.normal(size=x.shape)) * 0.01 * (1 + abs(x)),
+                       eqx.filter(ac, eqx.is_inexact_array))
+    dac = eqx.tree_at(lambda a: [getattr(a.surfaces, k) for k in YASIM_TERMS], dac,
+                      [jnp.zeros_like(getattr(ac.surfaces, k)) for k in YASIM_TERMS])
+    if ac.propellers is not None:  # YASim's propeller fields (its law's, the gear)
+        extra = ("C_max", "gear_ratio", "manual_pitch")
+        dac = eqx.tree_at(lambda a: [getattr(a.propellers, k) for k in extra], dac,
+                          [jnp.zeros_like(getattr(ac.propellers, k)) for k in extra])
+    return dac
+
+
+def _batched(acs, states, controls, wind, fleet):
+    """The kernel in the batch layout (lanes last; `fleet`: per-aircraft coefficients),
+    returned batch first as the oracle's ``vmap``."""
+    prep = bk.prepare(acs, 1, fleet)
+    d = bk.derivative(prep, bk.to_lanes(states, 1), bk.frames(prep, controls.channels()),
+                      wind.T)
+    return jax.tree.map(lambda x: jnp.moveaxis(x, -1, 0), d)
+
+
+def _tangents(f, ac, dac, states, c, wind, ds):
+    """Per state: the jvp of ``f(ac, s, c, wind)`` along ``(dac, ds)``."""
+    def one(s, ci, w, d_s):
+        return jax.jvp(lambda a, s: f(a, s, ci, w), (ac, s), (dac, d_s))[1]
+    return jax.jit(jax.vmap(one))(states, c, wind, ds)
+
+
+def _cotangents(f, ac, states, c, wind, proj, pick):
+    """Per state: the gradient of the projection ``sum(f(ac, s, c, wind) * proj)`` with
+    respect to the aircraft (what ``pick`` takes of it) and the state."""
+    def one(s, ci, w, p):
+        def scalar(a, s):
+            d = f(a, s, ci, w)
+            return sum(jnp.sum(getattr(d, k) * getattr(p, k)) for k in FIELDS)
+        g_a, g_s = jax.grad(scalar, argnums=(0, 1))(ac, s)
+        return pick(g_a), g_s
+    return jax.jit(jax.vmap(one))(states, c, wind, proj)
+
+
 # the UAV in the slow set (the suite's time): its terms are the C172's (a propeller and
 # surfaces); the glider is the case without propulsion
 @pytest.mark.parametrize("name", ["c172", "glider", pytest.param("uav", marks=pytest.mark.slow)])
@@ -52,34 +94,14 @@ def test_one_aircraft_equals_the_oracle_in_value_and_both_modes(name):
     # both modes: the tangent along a random direction of the state and of every surface
     # coefficient (jvp), and the gradient of a random projection (vjp), for each state
     ds = jax.tree.map(lambda x: jnp.asarray(rng.normal(size=x.shape)), states)
-    dac = jax.tree.map(lambda x: jnp.asarray(rng.normal(size=x.shape)) * 0.01 * (1 + abs(x)),
-                       eqx.filter(ac, eqx.is_inexact_array))
-    # YASim's surface terms are not in the oracle (the note's law): no tangent along them
-    dac = eqx.tree_at(lambda a: [getattr(a.surfaces, k) for k in YASIM_TERMS], dac,
-                      [jnp.zeros_like(getattr(ac.surfaces, k)) for k in YASIM_TERMS])
-    if ac.propellers is not None:  # nor YASim's propeller fields (its law's, the gear)
-        extra = ("C_max", "gear_ratio", "manual_pitch")
-        dac = eqx.tree_at(lambda a: [getattr(a.propellers, k) for k in extra], dac,
-                          [jnp.zeros_like(getattr(ac.propellers, k)) for k in extra])
+    dac = _direction(ac, rng)
     proj = jax.tree.map(lambda x: jnp.asarray(rng.normal(size=x.shape)), states)
-
-    def tangent(f):
-        def one(s, ci, w, d_s):
-            return jax.jvp(lambda a, s: f(a, s, ci, w), (ac, s), (dac, d_s))[1]
-        return jax.jit(jax.vmap(one))(states, c, wind, ds)
-
-    _assert_close(tangent(_kernel_one), tangent(_oracle_one), what=f"{name} jvp")
-
-    def cotangent(f):
-        def one(s, ci, w, p):
-            def scalar(a, s):
-                d = f(a, s, ci, w)
-                return sum(jnp.sum(getattr(d, k) * getattr(p, k)) for k in FIELDS)
-            g_a, g_s = jax.grad(scalar, argnums=(0, 1))(ac, s)
-            return g_a.surfaces.c0, g_s
-        return jax.jit(jax.vmap(one))(states, c, wind, proj)
-
-    (gk_c0, gk_s), (go_c0, go_s) = cotangent(_kernel_one), cotangent(_oracle_one)
+    _assert_close(*(_tangents(f, ac, dac, states, c, wind, ds) for f in (_kernel_one,
+                                                                        _oracle_one)),
+                  what=f"{name} jvp")
+    (gk_c0, gk_s), (go_c0, go_s) = (
+        _cotangents(f, ac, states, c, wind, proj, lambda g: g.surfaces.c0)
+        for f in (_kernel_one, _oracle_one))
     _assert_close(gk_s, go_s, what=f"{name} vjp state")
     np.testing.assert_allclose(gk_c0, go_c0, rtol=RTOL,
                                atol=RTOL * float(np.max(np.abs(go_c0))))
@@ -99,10 +121,7 @@ def test_batched_kernel_equals_the_oracle_in_value_and_both_modes(fleet):
     ref = jax.vmap(_oracle_one, in_axes=(0 if fleet else None, 0, 0, 0))
 
     def batched(acs, states):
-        prep = bk.prepare(acs, 1, fleet)
-        d = bk.derivative(prep, bk.to_lanes(states, 1), bk.frames(prep, c.channels()),
-                          wind.T)
-        return jax.tree.map(lambda x: jnp.moveaxis(x, -1, 0), d)
+        return _batched(acs, states, c, wind, fleet)
 
     _assert_close(jax.jit(batched)(acs, states), jax.jit(ref)(acs, states, c, wind),
                   what="value")
@@ -180,34 +199,16 @@ def test_the_slipstream_kernel_equals_the_oracle_in_value_and_both_modes():
     assert not np.allclose(d_o.omega_b, orac(plain, states, c, wind).omega_b)
 
     ds = jax.tree.map(lambda x: jnp.asarray(rng.normal(size=x.shape)), states)
-    dac = jax.tree.map(lambda x: jnp.asarray(rng.normal(size=x.shape)) * 0.01 * (1 + abs(x)),
-                       eqx.filter(ac, eqx.is_inexact_array))
-    dac = eqx.tree_at(lambda a: [getattr(a.surfaces, k) for k in YASIM_TERMS], dac,
-                      [jnp.zeros_like(getattr(ac.surfaces, k)) for k in YASIM_TERMS])
-    extra = ("C_max", "gear_ratio", "manual_pitch")
-    dac = eqx.tree_at(lambda a: [getattr(a.propellers, k) for k in extra], dac,
-                      [jnp.zeros_like(getattr(ac.propellers, k)) for k in extra])
-    dac = eqx.tree_at(lambda a: a.surfaces.slipstream, dac,
+    dac = eqx.tree_at(lambda a: a.surfaces.slipstream, _direction(ac, rng),
                       jnp.asarray(rng.normal(size=ac.n_surfaces)))
-
-    def tangent(f):
-        def one(s, ci, w, d_s):
-            return jax.jvp(lambda a, s: f(a, s, ci, w), (ac, s), (dac, d_s))[1]
-        return jax.jit(jax.vmap(one))(states, c, wind, ds)
-
-    _assert_close(tangent(_kernel_one), tangent(_oracle_one), what="slipstream jvp")
+    _assert_close(*(_tangents(f, ac, dac, states, c, wind, ds) for f in (_kernel_one,
+                                                                        _oracle_one)),
+                  what="slipstream jvp")
     proj = jax.tree.map(lambda x: jnp.asarray(rng.normal(size=x.shape)), states)
-
-    def cotangent(f):
-        def one(s, ci, w, p):
-            def scalar(a, s):
-                d = f(a, s, ci, w)
-                return sum(jnp.sum(getattr(d, k) * getattr(p, k)) for k in FIELDS)
-            g_a, g_s = jax.grad(scalar, argnums=(0, 1))(ac, s)
-            return g_a.surfaces.slipstream, g_a.propellers.radius, g_s
-        return jax.jit(jax.vmap(one))(states, c, wind, proj)
-
-    (gk_k, gk_r, gk_s), (go_k, go_r, go_s) = cotangent(_kernel_one), cotangent(_oracle_one)
+    ((gk_k, gk_r), gk_s), ((go_k, go_r), go_s) = (
+        _cotangents(f, ac, states, c, wind, proj,
+                    lambda g: (g.surfaces.slipstream, g.propellers.radius))
+        for f in (_kernel_one, _oracle_one))
     _assert_close(gk_s, go_s, what="slipstream vjp state")
     for a, b in ((gk_k, go_k), (gk_r, go_r)):
         assert np.all(np.isfinite(a)) and np.max(np.abs(b)) > 0
@@ -235,11 +236,7 @@ def test_the_batched_slipstream_kernel_equals_the_oracle(fleet):
         ref = jax.vmap(_oracle_one, in_axes=(0 if fleet else None, 0, 0, 0))
 
         def batched(acs, states, controls=controls):
-            prep = bk.prepare(acs, 1, fleet)
-            d = bk.derivative(prep, bk.to_lanes(states, 1), bk.frames(prep,
-                                                                      controls.channels()),
-                              wind.T)
-            return jax.tree.map(lambda x: jnp.moveaxis(x, -1, 0), d)
+            return _batched(acs, states, controls, wind, fleet)
 
         _assert_close(jax.jit(batched)(acs, states), jax.jit(ref)(acs, states, ci, wind),
                       what=f"slipstream {what}")

@@ -76,11 +76,6 @@ def _with_flags(surface, **flags):
     return jax.tree.unflatten(jax.tree.structure(template), leaves)
 
 
-def _with_extended(surface, extended: bool):
-    """`surface` with its static `extended` flag set (its leaves unchanged)."""
-    return _with_flags(surface, extended=extended)
-
-
 def with_slipstream_term(surface, on: bool = True):
     """`surface` (one, a stack or a batch) with the slipstream term evaluated (`on`) or
     not, its leaves unchanged (docs/model.md, section 3.10): turning it on for a surface
