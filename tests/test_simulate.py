@@ -1,5 +1,7 @@
 """simulate: shapes, jit/vmap/grad, no retracing, validation."""
 
+import pathlib
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -11,6 +13,8 @@ import flightjax as fj
 from flightjax._rollout.rollout import rollout
 
 from .helpers import principal_body
+
+CONFIGS = pathlib.Path(__file__).resolve().parents[1] / "configs"
 
 
 def test_shapes_and_initial_state_first():
@@ -155,6 +159,35 @@ def test_bad_simulate_inputs_raise_before_tracing():
     with pytest.raises(fj.InputError, match=r"wind_w\[0\]: must be finite"):
         fj.simulate(ac, good, 0.01, 10, wind_w=[np.nan, 0, 0])
     assert eqx.debug.get_num_traces(rollout) == n
+
+
+def test_derivatives_with_respect_to_every_input_in_both_modes():
+    """simulate's derivatives (its custom JVP rule: the looped rollout's, only for the inputs
+    that have a tangent) against finite differences in both modes, with respect to a
+    coefficient scale, the initial state (attitude, rates, propeller speed), the step, a control
+    series and a wind series at once; the primal under jvp equals the forward rollout to
+    rounding (two programs: the stages written out and in a loop)."""
+    ac = fj.load_aircraft(CONFIGS / "uav.toml").aircraft
+    r = fj.trim(ac, 16.0, 100.0)
+    n = 12
+    elevator = r.controls.elevator + 0.05 * jnp.sin(jnp.arange(n) / 3.0)
+    wind = jnp.stack([jnp.linspace(0.0, 2.0, n), jnp.zeros(n), 0.3 * jnp.ones(n)], axis=1)
+
+    def run(k, v_w, omega_b, prop_omega, dt, elevator, wind):
+        a = eqx.tree_at(lambda a: a.surfaces.c0, ac, k * ac.surfaces.c0)
+        s = eqx.tree_at(lambda s: (s.v_w, s.omega_b, s.prop_omega), r.state,
+                        (v_w, omega_b, prop_omega))
+        c = eqx.tree_at(lambda c: c.elevator, r.controls, elevator)
+        t = fj.simulate(a, s, dt, n, controls=c, wind_w=wind)
+        return jnp.concatenate([t.p_w[-1], t.v_w[-1], t.q_wb[-1], t.omega_b[-1],
+                                t.prop_omega[-1]])
+
+    args = (jnp.asarray(1.0), r.state.v_w, r.state.omega_b + 0.02, r.state.prop_omega,
+            jnp.asarray(0.02), elevator, wind)
+    check_grads(run, args, order=1, modes=("fwd", "rev"))
+    tangents = jax.tree.map(jnp.ones_like, args)
+    value, _ = jax.jvp(run, args, tangents)
+    np.testing.assert_allclose(value, run(*args), rtol=1e-12, atol=1e-12)
 
 
 def test_time_varying_controls_and_wind_accepted():

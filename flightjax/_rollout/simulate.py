@@ -4,9 +4,12 @@ kernel (lane shape ``()``)."""
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.custom_derivatives import SymbolicZero
 
 from .._physics import derivative as dk
 from .._physics.aircraft import Aircraft
@@ -52,8 +55,7 @@ def rollout_inputs(aircraft: Aircraft, state0: State, dt, n_steps: int,
     return dt, ctrl, wind
 
 
-def _simulate_impl(aircraft, state0, dt, ctrl, wind, one, n_steps, envelope,
-                   unroll_stages=True):
+def _rollout_one(aircraft, state0, dt, ctrl, wind, one, n_steps, envelope, unroll_stages):
     # `one` is an argument of the compiled program, not a constant, so that XLA cannot
     # fold the materialisations of flightjax._physics.layout.keep (x / 1) away: with it
     # folded, one c172 rollout step compiled to 160 kernels instead of 149 and ran 1.35x
@@ -61,6 +63,43 @@ def _simulate_impl(aircraft, state0, dt, ctrl, wind, one, n_steps, envelope,
     prep = dk.prepare(aircraft, one=one)
     return rollout(prep, state0, dt, ctrl, wind, n_lanes=0, n_steps=n_steps,
                    envelope=envelope, unroll_stages=unroll_stages)
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(7,))
+def _rollout_unrolled(aircraft, state0, dt, ctrl, wind, one, envelope, n_steps):
+    """The rollout with RK4's stages written out (the faster forward program), whose
+    derivatives are those of the rollout with the stages in a loop (the same map to
+    rounding, in a program a quarter the size: ``jax.grad`` of a 60-step c172 rollout
+    traced, lowered and compiled in a third of the time)."""
+    return _rollout_one(aircraft, state0, dt, ctrl, wind, one, n_steps, envelope, True)
+
+
+def _rollout_unrolled_jvp(n_steps, primals, tangents):
+    # only the inputs with a tangent are differentiated (the others, the aircraft's
+    # integer indices among them, are closed over as constants)
+    flat, tree = jax.tree.flatten(primals)
+    flat_t = tree.flatten_up_to(tangents)
+    live = [not isinstance(t, SymbolicZero) for t in flat_t]
+
+    def looped(*live_primals):
+        it = iter(live_primals)
+        *args, envelope = tree.unflatten([next(it) if d else p
+                                          for p, d in zip(flat, live, strict=True)])
+        return _rollout_one(*args, n_steps, envelope, False)
+
+    return jax.jvp(looped, [p for p, d in zip(flat, live, strict=True) if d],
+                   [t for t, d in zip(flat_t, live, strict=True) if d])
+
+
+_rollout_unrolled.defjvp(_rollout_unrolled_jvp, symbolic_zeros=True)
+
+
+def _simulate_impl(aircraft, state0, dt, ctrl, wind, one, n_steps, envelope,
+                   unroll_stages=True):
+    if unroll_stages:
+        return _rollout_unrolled(aircraft, state0, dt, ctrl, wind, one, envelope, n_steps)
+    return _rollout_one(aircraft, state0, dt, ctrl, wind, one, n_steps, envelope,
+                        unroll_stages)
 
 
 _simulate = jax.jit(_simulate_impl, static_argnames=("n_steps", "unroll_stages"))
@@ -93,7 +132,10 @@ def simulate(aircraft: Aircraft, state0: State, dt, n_steps: int,
     states, aircraft, controls), ``grad``, ``jacfwd`` and an outer ``jit``. Concrete inputs
     are validated first and raise :class:`flightjax.InputError` naming the field. For
     many aircraft, :func:`flightjax.simulate_batch` runs the same kernel with the batch as
-    its lanes (several times faster than ``vmap`` of this).
+    its lanes (several times faster than ``vmap`` of this). The forward rollout writes out
+    RK4's four stages; its derivatives are taken through the stages in a loop (the same
+    values to rounding, a program a quarter the size: docs/model.md, section 6), so under
+    ``jvp`` or ``grad`` the primal trajectory is that of the looped rollout.
     """
     dt, ctrl, wind = rollout_inputs(aircraft, state0, dt, n_steps, controls, wind_w)
     return _simulate(aircraft, state0, dt, ctrl, wind, _one(state0), n_steps=n_steps,
@@ -142,7 +184,7 @@ def simulate_with_status(aircraft: Aircraft, state0: State, dt, n_steps: int,
     Works under ``vmap`` (one status per aircraft), ``jit``, ``grad`` and ``jacfwd``; the
     gradient of a diverged aircraft is that of its held (finite) trajectory
     (:func:`flightjax._rollout.health.masked`). Concrete inputs are validated as in
-    :func:`simulate`.
+    :func:`simulate`; as there, derivatives are taken through RK4's stages in a loop.
     """
     dt, ctrl, wind = rollout_inputs(aircraft, state0, dt, n_steps, controls, wind_w)
     envelope = Envelope() if envelope is None else envelope
