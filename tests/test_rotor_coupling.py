@@ -39,14 +39,16 @@ def aircraft(prop, power_sl=50e3, idle=0.05):
 
 
 def world_momentum(ac, traj):
+    """``R(q) (I omega + h)`` at every sample, ``(T, 3)`` (one compiled map over time: a
+    Python loop of eager calls over 2001 samples took 40 s)."""
     mp = ac.mass_properties()
     p = jax.tree.map(lambda x: x[0], ac.propellers)
-    out = []
-    for k in range(traj.q_wb.shape[0]):
-        R = quat_to_matrix(traj.q_wb[k])
-        h = p.spin * p.inertia * traj.prop_omega[k, 0] * p.axis_b
-        out.append(np.asarray(angular_momentum_w(R, mp.inertia_b, traj.omega_b[k], h)))
-    return np.array(out)
+
+    def at(q_wb, omega_b, prop_omega):
+        h = p.spin * p.inertia * prop_omega[0] * p.axis_b
+        return angular_momentum_w(quat_to_matrix(q_wb), mp.inertia_b, omega_b, h)
+
+    return np.asarray(jax.jit(jax.vmap(at))(traj.q_wb, traj.omega_b, traj.prop_omega))
 
 
 def test_world_angular_momentum_conserved_with_engine_spinning_up_the_rotor():
