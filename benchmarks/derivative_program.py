@@ -60,7 +60,7 @@ def main(argv=None):
     first, best = {}, {}
     for name, f in fns.items():
         t0 = time.perf_counter()
-        g = jax.block_until_ready(f(k))
+        jax.block_until_ready(f(k))
         first[name] = time.perf_counter() - t0
         best[name] = float("inf")
     a, b = (jax.device_get(f(k)) for f in fns.values())
@@ -78,7 +78,6 @@ def main(argv=None):
           f"run: unrolled / rule = {best[plain] / best[rule]:.2f}; "
           f"max |difference| / max |grad| = "
           f"{float(jnp.max(jnp.abs(a - b)) / jnp.max(jnp.abs(b))):.1e}")
-    del g
 
 
 if __name__ == "__main__":

@@ -109,7 +109,7 @@ class Aircraft(eqx.Module):
         """Validate the whole aircraft (concrete values only) and return it."""
         if is_concrete(self.masses) and is_concrete(self.mass_positions_b):
             mp = concrete_jit(_mass_properties, self.masses, self.mass_positions_b,
-                       self.inertia_offset_b)
+                              self.inertia_offset_b)
             inertia = np.asarray(mp.inertia_b, dtype=float)
             if not np.all(np.isfinite(inertia)):
                 raise InputError(
