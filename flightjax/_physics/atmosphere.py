@@ -20,6 +20,8 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
+from .layout import where
+
 __all__ = ["Atmosphere", "Air", "isa", "density", "geopotential_altitude", "G0",
            "yasim_atmosphere", "YASIM_R_AIR"]
 
@@ -99,20 +101,20 @@ def isa(altitude_m, *, geopotential: bool = False) -> Atmosphere:
     hb, Tb, pb, L = (jnp.asarray(a[0], dtype) for a in (_H_BASE, _T_BASE, _P_BASE, _LAPSE))
     for k in range(1, len(_H_BASE)):
         above = h >= _H_BASE[k]
-        hb = jnp.where(above, jnp.asarray(_H_BASE[k], dtype), hb)
-        Tb = jnp.where(above, jnp.asarray(_T_BASE[k], dtype), Tb)
-        pb = jnp.where(above, jnp.asarray(_P_BASE[k], dtype), pb)
-        L = jnp.where(above, jnp.asarray(_LAPSE[k], dtype), L)
+        hb = where(above, jnp.asarray(_H_BASE[k], dtype), hb)
+        Tb = where(above, jnp.asarray(_T_BASE[k], dtype), Tb)
+        pb = where(above, jnp.asarray(_P_BASE[k], dtype), pb)
+        L = where(above, jnp.asarray(_LAPSE[k], dtype), L)
     dh = h - hb
     T = Tb + L * dh
     isothermal = L == 0.0
     # Double where: the power-law branch gets a harmless lapse rate where the layer is
     # isothermal, so neither branch produces a NaN that could reach a gradient.
-    L_safe = jnp.where(isothermal, 1.0, L)
-    T_ratio = jnp.where(isothermal, 1.0, T / Tb)
+    L_safe = where(isothermal, 1.0, L)
+    T_ratio = where(isothermal, 1.0, T / Tb)
     p_power = pb * jnp.exp((-G0 / (R_AIR * L_safe)) * jnp.log(T_ratio))
-    p_iso = pb * jnp.exp(-G0 * jnp.where(isothermal, dh, 0.0) / (R_AIR * Tb))
-    p = jnp.where(isothermal, p_iso, p_power)
+    p_iso = pb * jnp.exp(-G0 * where(isothermal, dh, 0.0) / (R_AIR * Tb))
+    p = where(isothermal, p_iso, p_power)
     rho = p / (R_AIR * T)
     a = jnp.sqrt(GAMMA * R_AIR * T)
     return Atmosphere(temperature=T, pressure=p, density=rho, speed_of_sound=a)

@@ -32,6 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import _validation as val
+from .layout import where
 
 __all__ = ["ControlMap", "CHANNELS", "channel_values", "outputs", "surface_actuators"]
 
@@ -159,13 +160,13 @@ def outputs(cm: ControlMap, channels: dict, lanes: tuple = ()):
     lo, hi = _per_mapping(cm.src0, lanes), _per_mapping(cm.src1, lanes)
     # YASim's clamp: below src0 -> src0, else above src1 -> src1 (a reversed range,
     # src0 > src1, so gives only dst0 or dst1)
-    xc = jnp.where(x < lo, lo, jnp.where(x > hi, hi, x))
+    xc = where(x < lo, lo, where(x > hi, hi, x))
     frac = (xc - lo) / (hi - lo)
     dst0, dst1 = _per_mapping(cm.dst0, lanes), _per_mapping(cm.dst1, lanes)
     v = dst0 + frac * (dst1 - dst0)
     if any(cm.square):
         square = _per_mapping(np.asarray(cm.square), lanes)
-        v = jnp.where(square, v * jnp.abs(v), v)
+        v = where(square, v * jnp.abs(v), v)
     if any(cm.invert):
         v = v * _per_mapping(np.where(cm.invert, -1.0, 1.0).astype(dtype), lanes)
     v = _per_mapping(cm.active, lanes) * v

@@ -48,6 +48,7 @@ import numpy as np
 
 from .. import _validation as v
 from .atmosphere import YASIM_R_AIR, Air, yasim_atmosphere
+from .layout import where
 
 __all__ = ["PistonEngine", "engine_torque", "engine_power_available", "RHO_SEA_LEVEL",
            "EngineControls", "YasimPistonEngine", "YasimTurbineEngine", "YasimElectricEngine",
@@ -140,14 +141,14 @@ def engine_torque(engine: PistonEngine, throttle, omega, density):
     module docstring), finite at rest: ``1.5 P / omega_stall`` there.
     """
     P = engine_power_available(engine, throttle, density)
-    w = jnp.where(omega >= 0, omega, 0.0)
+    w = where(omega >= 0, omega, 0.0)
     ws = engine.omega_stall
     above = w >= ws
-    w_hi = jnp.where(above, w, ws)  # safe denominator for the P / omega branch
-    d = jnp.where(above, 0.0, w - ws)
+    w_hi = where(above, w, ws)  # safe denominator for the P / omega branch
+    d = where(above, 0.0, w - ws)
     # Quadratic below omega_stall: value P/ws, slope -P/ws^2 at ws, slope 0 at rest.
     tau_lo = P / ws - P / ws**2 * d - P / (2.0 * ws**3) * d**2
-    tau = jnp.where(above, P / w_hi, tau_lo)
+    tau = where(above, P / w_hi, tau_lo)
     return tau - engine.friction * w
 
 
@@ -383,13 +384,13 @@ def yasim_charge_target(engine: YasimPistonEngine, controls: EngineControls, ome
     """
     x = omega_e / engine.omega_rated
     pos = x > 0
-    xs = jnp.where(pos, x, 1.0)
+    xs = where(pos, x, 1.0)
     # 1.795206541 * 0.55620178^x * x^1.246708471: 1 near the rated speed, 0 at rest
-    rpm_factor = jnp.where(pos, 1.795206541 * jnp.exp(xs * np.log(0.55620178)
+    rpm_factor = where(pos, 1.795206541 * jnp.exp(xs * np.log(0.55620178)
                                                       + 1.246708471 * jnp.log(xs)), 0.0)
     target = 1.0 + controls.boost * (engine.turbo_mul - 1.0) * rpm_factor
     running = _running(controls, omega_e)
-    lagged = jnp.where(_supercharged_or_running(engine, running), target,
+    lagged = where(_supercharged_or_running(engine, running), target,
                        1.0 + 0.25 * (target - 1.0))
     return target, lagged
 
@@ -412,18 +413,18 @@ def yasim_piston_torque(engine: YasimPistonEngine, controls: EngineControls, ome
     w = omega_e
     running = _running(controls, w)
     target, lagged = yasim_charge_target(engine, controls, w)
-    c = lagged if charge is None else jnp.where(engine.supercharger > 0, target, charge)
+    c = lagged if charge is None else where(engine.supercharger > 0, target, charge)
     m = engine.min_throttle - 0.008 * engine.turbo_mul
     thr = jnp.clip(controls.throttle, 0.0, 1.0)
     mp = P * c
-    mp = jnp.where(running, mp * (m + (1.0 - m) * thr), mp)
-    c_safe = jnp.where(c > 0, c, 1.0)
+    mp = where(running, mp * (m + (1.0 - m) * thr), mp)
+    c_safe = where(c > 0, c, 1.0)
     mp = jnp.minimum(mp, jnp.maximum(controls.wastegate * engine.wastegate_mp, mp / c_safe))
     ratio = mp / P
     ok = ratio > 0
     # manifold density mp / (R_p T (mp/P)^(2/7)) = P / (R_p T) (mp/P)^(5/7)
-    rho_m = jnp.where(ok, P / (_R_PISTON * T)
-                      * jnp.exp((5.0 / 7.0) * jnp.log(jnp.where(ok, ratio, 1.0))), 0.0)
+    rho_m = where(ok, P / (_R_PISTON * T)
+                      * jnp.exp((5.0 / 7.0) * jnp.log(where(ok, ratio, 1.0))), 0.0)
     x = w / engine.omega_rated
     # fuel flow and burnable fuel per f_0 (the rated flow), divided by x = omega/omega_r:
     # both are proportional to x, which cancels from their ratio and from the torque
@@ -431,16 +432,16 @@ def yasim_piston_torque(engine: YasimPistonEngine, controls: EngineControls, ome
     fuel = jnp.clip(controls.mixture, 0.0, 1.0) * (1.1 * 11.0 / 8.0)
     burnable = rho_m / engine.rho_rated
     okb = burnable > 0
-    r = fuel / jnp.where(okb, burnable, 1.0)
+    r = fuel / where(okb, burnable, 1.0)
     rich = fuel + (burnable - fuel) * (r - 0.625) * (4.0 / 3.0)
-    burned = jnp.where(r < 0.625, fuel, jnp.where(r > 1.375, burnable, rich))
-    burned = jnp.where(okb & running, burned, 0.0)
-    burned = jnp.where(controls.magnetos < 3.0, 0.9 * burned, burned)
+    burned = where(r < 0.625, fuel, where(r > 1.375, burnable, rich))
+    burned = where(okb & running, burned, 0.0)
+    burned = where(controls.magnetos < 3.0, 0.9 * burned, burned)
     unit = engine.power / engine.omega_rated
     tau = unit * burned  # 0 unless running (above 60 rpm)
-    tau = jnp.where((controls.starter != 0) & ~running, tau + 0.15 * unit, tau)
+    tau = where((controls.starter != 0) & ~running, tau + 0.15 * unit, tau)
     friction = 0.08 * unit * jnp.minimum(1.0, 2.0 - 2.0 * x)
-    return jnp.where((w > 0) & (x < 1.0), tau - friction, tau)
+    return where((w > 0) & (x < 1.0), tau - friction, tau)
 
 
 def yasim_charge_step(engine: YasimPistonEngine, controls: EngineControls, omega_e, charge,
@@ -448,7 +449,7 @@ def yasim_charge_step(engine: YasimPistonEngine, controls: EngineControls, omega
     """YASim's charge after one time step `dt` (s) of its lag (implicit Euler, 90 % in
     ``turbo_lag``; a supercharger follows at once). (docs/model.md, equation 4.16)"""
     target, lagged = yasim_charge_target(engine, controls, omega_e)
-    c = jnp.where(engine.supercharger > 0, target, charge)
+    c = where(engine.supercharger > 0, target, charge)
     k = 2.3 / engine.turbo_lag
     return (c + dt * k * lagged) / (1.0 + dt * k)
 
@@ -458,11 +459,11 @@ def _turbine_parts(engine: YasimTurbineEngine, controls: EngineControls, omega_e
     full = engine.power / engine.omega_rated * (rho / engine.density_rated)  # T_max rho/1.225
     tau = jnp.clip(controls.throttle, -1.0, 1.0) * full
     over = tau * omega_e > engine.flat_rating  # implies omega_e != 0
-    tau = jnp.where(over, engine.flat_rating / jnp.where(over, omega_e, 1.0), tau)
+    tau = where(over, engine.flat_rating / where(over, omega_e, 1.0), tau)
     n2_min = engine.n2_low_idle + (engine.n2_high_idle - engine.n2_low_idle) * controls.condition
     span = engine.n2_max - n2_min
     running = controls.condition > 0.001
-    target = jnp.where(running, n2_min + span * (tau / full), 0.0)
+    target = where(running, n2_min + span * (tau / full), 0.0)
     return full, n2_min, span, target
 
 
@@ -482,7 +483,7 @@ def yasim_turbine_torque(engine: YasimTurbineEngine, controls: EngineControls, o
     Throttle clipped to [-1, 1] as YASim's thruster does. (docs/model.md, equation 4.18)"""
     full, n2_min, span, target = _turbine_parts(engine, controls, omega_e, air)
     n2 = target if n2 is None else n2
-    return (n2 - n2_min) / jnp.where(span != 0, span, 1.0) * full
+    return (n2 - n2_min) / where(span != 0, span, 1.0) * full
 
 
 def yasim_n2_step(engine: YasimTurbineEngine, controls: EngineControls, omega_e, air: Air, n2,
@@ -501,7 +502,7 @@ def yasim_electric_torque(engine: YasimElectricEngine, controls: EngineControls,
     thr = jnp.clip(controls.throttle, -1.0, 1.0)
     omega0 = engine.voltage * engine.kv
     tau0 = engine.voltage / (engine.kv * engine.resistance)
-    return jnp.where(thr > 0.05, ((thr - 0.05) / 0.95 - omega_e / omega0) * tau0, 0.0)
+    return where(thr > 0.05, ((thr - 0.05) / 0.95 - omega_e / omega0) * tau0, 0.0)
 
 
 def shaft_torque(engine, controls: EngineControls, omega_e, air: Air, *, charge=None,

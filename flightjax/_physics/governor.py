@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from .layout import where
 from .propeller import Propeller
 
 __all__ = ["effective_J0", "pitch_rate"]
@@ -55,7 +56,7 @@ def effective_J0(propeller: Propeller, prop_pitch, prop_feather, pitch_command=0
     f = jnp.clip(prop_feather, 0.0, 1.0)
     J0_gov = jnp.clip(propeller.J0 * jnp.exp(prop_pitch), propeller.J0_fine, propeller.J0_coarse)
     J0_manual = propeller.J0 * jnp.exp2(2.0 - 4.0 * jnp.clip(pitch_command, 0.0, 1.0))
-    J0_gov = jnp.where(propeller.manual_pitch > 0, J0_manual, J0_gov)
+    J0_gov = where(propeller.manual_pitch > 0, J0_manual, J0_gov)
     return jnp.exp((1.0 - f) * jnp.log(J0_gov) + f * jnp.log(propeller.J0_feather))
 
 
@@ -75,12 +76,12 @@ def pitch_rate(propeller: Propeller, omega, prop_pitch, prop_speed_target, prop_
     **Returns:** () 1/s. Zero for a fixed-pitch propeller (``governor_gain = 0``) and a
     manual-pitch one.
     """
-    target = jnp.where(prop_speed_target > 0, prop_speed_target, propeller.omega_target)
+    target = where(prop_speed_target > 0, prop_speed_target, propeller.omega_target)
     ok = target > 0
-    error = jnp.where(ok, (omega - target) / jnp.where(ok, target, 1.0), 0.0)
+    error = where(ok, (omega - target) / where(ok, target, 1.0), 0.0)
     rate = propeller.governor_gain * error
     J0_raw = propeller.J0 * jnp.exp(prop_pitch)
     at_fine = (J0_raw <= propeller.J0_fine) & (rate < 0)
     at_coarse = (J0_raw >= propeller.J0_coarse) & (rate > 0)
-    rate = jnp.where(at_fine | at_coarse | (propeller.manual_pitch > 0), 0.0, rate)
+    rate = where(at_fine | at_coarse | (propeller.manual_pitch > 0), 0.0, rate)
     return rate * (1.0 - jnp.clip(prop_feather, 0.0, 1.0))

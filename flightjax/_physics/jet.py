@@ -23,6 +23,7 @@ import numpy as np
 from .. import _validation as v
 from .atmosphere import YASIM_R_AIR, Air
 from .engine import RHO_SEA_LEVEL, YASIM_P0
+from .layout import where
 
 __all__ = ["Jet", "JetControls", "JetState", "stagnation_air", "jet_thrust", "jet_direction",
            "jet_step", "JET_IDLE_STATE"]
@@ -146,12 +147,12 @@ def stagnation_air(air: Air, v_axial) -> Air:
 
 
 def _reheat_factor(jet: Jet, reheat):
-    k_ab = jnp.where(jet.afterburner > 0, jet.afterburner / jet.thrust, 1.0)
+    k_ab = where(jet.afterburner > 0, jet.afterburner / jet.thrust, 1.0)
     return 1.0 + jnp.clip(reheat, 0.0, 1.0) * (k_ab - 1.0)
 
 
 def _reverser(jet: Jet, reverse, F):
-    return jnp.where(reverse != 0, -jet.reverse_eff * F, F)
+    return where(reverse != 0, -jet.reverse_eff * F, F)
 
 
 def _demand(jet: Jet, throttle, v_axial, air: Air):

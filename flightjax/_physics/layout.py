@@ -21,9 +21,11 @@ natural layout (components last, ``(n_surfaces, 3)``); :func:`to_kernel` convert
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
+from jax import lax
 
-__all__ = ["to_kernel", "keep", "total"]
+__all__ = ["to_kernel", "keep", "total", "where"]
 
 
 def to_kernel(x, n_comp: int, n_lanes: int, batched: bool, *, reverse: bool = False):
@@ -85,3 +87,21 @@ def total(x):
     for k in range(1, x.shape[0]):
         out = out + x[k]
     return out
+
+
+def where(condition, x, y):
+    """``jnp.where(condition, x, y)``, traced inline: one ``select_n`` in the caller's
+    program. (``jnp.where`` traces a nested program of its own; one RK4 step of the kernel
+    had some 250 of them, which cost trace and lowering time and nothing at run time.) The
+    same broadcasting and result dtype as ``jnp.where``; where that result would be weakly
+    typed (both branches Python scalars or weak arrays) it is ``jnp.where`` itself.
+    (docs/model.md, section 9)"""
+    dtype, weak = jax.dtypes.result_type(x, y, return_weak_type_flag=True)
+    if weak:
+        return jnp.where(condition, x, y)
+    condition = jnp.asarray(condition)
+    if condition.dtype != jnp.bool_:
+        condition = condition != 0
+    shape = jnp.broadcast_shapes(condition.shape, jnp.shape(x), jnp.shape(y))
+    x, y = (jnp.broadcast_to(lax.convert_element_type(v, dtype), shape) for v in (x, y))
+    return lax.select(jnp.broadcast_to(condition, shape), x, y)

@@ -39,6 +39,7 @@ from .engine import (
     yasim_piston_torque,
     yasim_turbine_torque,
 )
+from .layout import where
 from .propeller import Propeller, propeller_forces
 
 __all__ = ["PropellerTrim", "YasimPropState", "PropellerStep", "stabilize", "integrate",
@@ -117,7 +118,7 @@ def fixed_pitch_J(propeller: Propeller, pitch_command=0.0):
     """The pitch parameter (m) of a propeller that is not governed: ``J0``, or for a
     manual-pitch one ``J0 2^(2 - 4 clip(p, 0, 1))``. (docs/model.md, equation 4.15)"""
     manual = propeller.J0 * jnp.exp2(2.0 - 4.0 * jnp.clip(pitch_command, 0.0, 1.0))
-    return jnp.where(propeller.manual_pitch > 0, manual, propeller.J0)
+    return where(propeller.manual_pitch > 0, manual, propeller.J0)
 
 
 def _governed(propeller):
@@ -144,7 +145,7 @@ def _bisect(f, lo, hi, n: int):
         lo, hi = b
         mid = 0.5 * (lo + hi)
         pos = f(mid) > 0
-        return jnp.where(pos, mid, lo), jnp.where(pos, hi, mid)
+        return where(pos, mid, lo), where(pos, hi, mid)
 
     shape = jnp.broadcast_shapes(jnp.shape(f(lo)), jnp.shape(lo), jnp.shape(hi))
     lo, hi = jax.lax.fori_loop(0, n, body, (jnp.broadcast_to(lo, shape),
@@ -161,7 +162,7 @@ def _implicit(f, x):
     dfx = jax.lax.stop_gradient(dfx)
     tiny = jnp.finfo(dfx.dtype).tiny ** 0.5
     ok = jnp.abs(dfx) > tiny
-    return x - jnp.where(ok, (fx - jax.lax.stop_gradient(fx)) / jnp.where(ok, dfx, 1.0), 0.0)
+    return x - where(ok, (fx - jax.lax.stop_gradient(fx)) / where(ok, dfx, 1.0), 0.0)
 
 
 def _solve(propeller, engine, controls, v_axial, air, omega_set, J_fixed, omega_start):
@@ -179,8 +180,8 @@ def _solve(propeller, engine, controls, v_axial, air, omega_set, J_fixed, omega_
     d_fine, d_coarse = d_gov(P, E, C, V, A, lo), d_gov(P, E, C, V, A, hi)
     x_gov = _bisect(lambda x: d_gov(P, E, C, V, A, x), lo, hi, n_iter + 8)
     x_gov = _implicit(lambda x: d_gov(propeller, engine, controls, v_axial, air, x), x_gov)
-    J_gov = jnp.where(d_coarse >= 0, propeller.J0_coarse,
-                      jnp.where(d_fine <= 0, propeller.J0_fine, jnp.exp(x_gov)))
+    J_gov = where(d_coarse >= 0, propeller.J0_coarse,
+                      where(d_fine <= 0, propeller.J0_fine, jnp.exp(x_gov)))
 
     # fixed pitch: the engine speed, on log omega, bracketed from YASim's start in the
     # direction its loop walks (the first sign change it would meet)
@@ -195,19 +196,19 @@ def _solve(propeller, engine, controls, v_axial, air, omega_set, J_fixed, omega_
     # first k whose sign has changed, in the direction of the walk, brackets the root
     k = jnp.arange(1, _GRID + 1, dtype=dtype).reshape((_GRID,) + (1,) * jnp.ndim(x0))
     x_up, x_dn = x0 + k * step, x0 - k * step
-    hit = jnp.where(up, d_fix(P, E, C, V, A, x_up) <= 0, d_fix(P, E, C, V, A, x_dn) > 0)
+    hit = where(up, d_fix(P, E, C, V, A, x_up) <= 0, d_fix(P, E, C, V, A, x_dn) > 0)
     found = jnp.any(hit, axis=0)
     first = jnp.argmax(hit, axis=0).astype(dtype) + 1.0  # 1 where none: unused
-    b_lo = jnp.where(found, jnp.where(up, x0 + (first - 1.0) * step, x0 - first * step), x0)
-    b_hi = jnp.where(found, jnp.where(up, x0 + first * step, x0 - (first - 1.0) * step), x0)
-    edge = jnp.where(up, x0 + _GRID * step, x0 - _GRID * step)
+    b_lo = where(found, where(up, x0 + (first - 1.0) * step, x0 - first * step), x0)
+    b_hi = where(found, where(up, x0 + first * step, x0 - (first - 1.0) * step), x0)
+    edge = where(up, x0 + _GRID * step, x0 - _GRID * step)
     x_fix = _bisect(lambda x: d_fix(P, E, C, V, A, x), b_lo, b_hi, n_iter)
     x_fix = _implicit(lambda x: d_fix(propeller, engine, controls, v_axial, air, x), x_fix)
-    x_fix = jnp.where(found, x_fix, edge)
+    x_fix = where(found, x_fix, edge)
 
     governed = _governed(propeller)
-    omega_e = jnp.where(governed, omega_set, jnp.exp(x_fix))
-    J = jnp.where(governed, J_gov, J_fixed)
+    omega_e = where(governed, omega_set, jnp.exp(x_fix))
+    J = where(governed, J_gov, J_fixed)
     return omega_e, J, governed | found
 
 
@@ -221,8 +222,8 @@ def _yasim_loop(propeller, engine, controls, v_axial, air, omega_set, J_fixed, o
     dtype = jnp.result_type(omega_set, J_fixed, float)
     shape = jnp.shape(_evaluate(propeller, engine, controls, v_axial, air,
                                 jnp.asarray(omega_start, dtype), J_fixed)[0] + omega_set)
-    omega0 = jnp.broadcast_to(jnp.where(governed, omega_set, omega_start), shape).astype(dtype)
-    J_start = jnp.where(governed, propeller.J0_coarse, J_fixed)  # scale(1e6): coarse stop
+    omega0 = jnp.broadcast_to(where(governed, omega_set, omega_start), shape).astype(dtype)
+    J_start = where(governed, propeller.J0_coarse, J_fixed)  # scale(1e6): coarse stop
     J_start = jnp.broadcast_to(J_start, shape).astype(dtype)
     zero = jnp.zeros(shape, dtype)
     state0 = (omega0, J_start, zero + 10.0, jnp.zeros(shape, bool), jnp.zeros(shape, bool),
@@ -231,22 +232,22 @@ def _yasim_loop(propeller, engine, controls, v_axial, air, omega_set, J_fixed, o
     def body(_, s):
         omega, J, step, climbing, done, T_last, Qp_last, Qe_last = s
         d, T, Qp, Qe = _evaluate(propeller, engine, controls, v_axial, air, omega, J)
-        T_last = jnp.where(done, T_last, T)
-        Qp_last = jnp.where(done, Qp_last, Qp)
-        Qe_last = jnp.where(done, Qe_last, Qe)
+        T_last = where(done, T_last, T)
+        Qp_last = where(done, Qp_last, Qp)
+        Qe_last = where(done, Qe_last, Qe)
         stop = done | (jnp.abs(d / inertia) < 0.1)
         pos = d > 0
-        halve = jnp.where(pos, ~climbing, climbing)
-        step_new = jnp.where(halve, 0.5 * step, step)
-        sign = jnp.where(pos, 1.0, -1.0)
+        halve = where(pos, ~climbing, climbing)
+        step_new = where(halve, 0.5 * step, step)
+        sign = where(pos, 1.0, -1.0)
         J_new = jnp.clip(J * (1.0 + sign * 0.005 * step_new), propeller.J0_fine,
                          propeller.J0_coarse)
         omega_new = omega + sign * step_new
         keep_ = stop
-        omega = jnp.where(keep_ | governed, omega, omega_new)
-        J = jnp.where(keep_ | ~governed, J, J_new)
-        step = jnp.where(keep_, step, step_new)
-        climbing = jnp.where(keep_, climbing, pos)
+        omega = where(keep_ | governed, omega, omega_new)
+        J = where(keep_ | ~governed, J, J_new)
+        step = where(keep_, step, step_new)
+        climbing = where(keep_, climbing, pos)
         return omega, J, step, climbing, stop, T_last, Qp_last, Qe_last
 
     omega, J, _, _, done, T, Qp, Qe = jax.lax.fori_loop(0, passes, body, state0)
@@ -266,10 +267,10 @@ def _at_yasim_point(propeller, engine, controls, v_axial, air, omega_set, J_fixe
     sg = jax.lax.stop_gradient
     at_fine = J_l <= sg(propeller.J0_fine)
     at_coarse = J_l >= sg(propeller.J0_coarse)
-    J_gov = jnp.where(at_fine, propeller.J0_fine, jnp.where(
-        at_coarse, propeller.J0_coarse, jnp.where(converged, J_imp, J_l)))
-    omega_e = jnp.where(governed, omega_set, jnp.where(converged, w_imp, omega_l))
-    J = jnp.where(governed, J_gov, J_fixed)
+    J_gov = where(at_fine, propeller.J0_fine, where(
+        at_coarse, propeller.J0_coarse, where(converged, J_imp, J_l)))
+    omega_e = where(governed, omega_set, where(converged, w_imp, omega_l))
+    J = where(governed, J_gov, J_fixed)
     return omega_e, J
 
 
@@ -333,7 +334,7 @@ def stabilize(propeller: Propeller, engine, controls: EngineControls, v_axial, a
         _, *live = _evaluate(propeller, engine, controls, v_axial, air, omega_e, J)
         # YASim's values; where its loop converged, the same point evaluated with live
         # coefficients (for the derivatives); where it gave up, its last values
-        thrust, tau_p, tau_e = (jnp.where(converged, a, b)
+        thrust, tau_p, tau_e = (where(converged, a, b)
                                 for a, b in zip(live, (thrust, tau_p, tau_e), strict=True))
     return PropellerTrim(omega_e, J, thrust, tau_p, tau_e, converged,
                          propeller.gear_ratio * omega_e, jnp.log(J / propeller.J0))
@@ -363,10 +364,10 @@ def integrate(propeller: Propeller, engine, state: YasimPropState, controls: Eng
     """
     gear = propeller.gear_ratio
     inertia = propeller.inertia * gear**2  # |moment gear|
-    J = jnp.where(propeller.manual_pitch > 0, fixed_pitch_J(propeller, pitch_command), state.J)
+    J = where(propeller.manual_pitch > 0, fixed_pitch_J(propeller, pitch_command), state.J)
     w = state.omega_engine
     thrust, tau_p = propeller_forces(propeller, v_axial, gear * w, air.density, J0=J)
-    w = jnp.where(w == 0, 0.001, w)
+    w = where(w == 0, 0.001, w)
     tau_p_e = gear * tau_p
     charge, n2 = state.charge, state.n2
     if isinstance(engine, YasimPistonEngine):
@@ -384,10 +385,10 @@ def integrate(propeller: Propeller, engine, state: YasimPropState, controls: Eng
     governed = _governed(propeller)
     target = setting / gear  # engine speed
     ok = governed & (target > 0)
-    want = tau_e * (w / jnp.where(ok, target, 1.0)) ** 2
-    f = jnp.where(tau_p_e < want, 1.04, 1.0 / 1.04)
+    want = tau_e * (w / where(ok, target, 1.0)) ** 2
+    f = where(tau_p_e < want, 1.04, 1.0 / 1.04)
     err = jnp.abs((tau_p_e - want) / inertia)
-    f = jnp.where(err < 10.0, 1.0 + (f - 1.0) * 0.1 * err, f)
+    f = where(err < 10.0, 1.0 + (f - 1.0) * 0.1 * err, f)
     J_gov = jnp.clip(J * f, propeller.J0_fine, propeller.J0_coarse)
-    J = jnp.where(ok, J_gov, J)
+    J = where(ok, J_gov, J)
     return YasimPropState(w, J, charge, n2), step

@@ -35,6 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import _validation as v
+from .layout import where
 
 __all__ = ["Propeller", "propeller_forces", "efficiency_constants", "takeoff_thrust_cap",
            "LAWS", "YASIM_WINDMILL_LAMBDA", "slipstream_speed", "SLIPSTREAM_RADIUS_FRACTION"]
@@ -316,8 +317,8 @@ def propeller_forces(propeller: Propeller, v_axial, omega, density, *, J0=None):
     r, F0, eta_c = propeller.radius, propeller.F0, propeller.eta_c
     # omega < 0 is treated as 0 and v < 0 as J = 0; at exactly 0 the derivative is the
     # one-sided one from the positive side.
-    w = jnp.where(omega >= 0, omega, 0.0)
-    vp = jnp.where(v_axial >= 0, v_axial, 0.0)
+    w = where(omega >= 0, omega, 0.0)
+    vp = where(v_axial >= 0, v_axial, 0.0)
     wJ0 = w * J0
     # Speeds below tiny**(1/4) (1e-77 m/s in float64, 3e-10 in float32) count as zero in
     # the denominators: the derivative of vp / wJ0 is vp / wJ0^2, and wJ0^2 must not
@@ -328,21 +329,21 @@ def propeller_forces(propeller: Propeller, v_axial, omega, density, *, J0=None):
     # Normal side: x = lambda = v / (omega J0); windmilling: x = 1/lambda = omega J0 / v.
     # Each division gets a safe denominator where the other branch is selected.
     static = windmill | (wJ0 <= tiny)
-    lam = jnp.where(static, 0.0, vp / jnp.where(static, 1.0, wJ0))
-    mu = wJ0 / jnp.where(windmill, vp, 1.0)
-    x = jnp.where(windmill, mu, lam)  # in [0, 1]
+    lam = where(static, 0.0, vp / where(static, 1.0, wJ0))
+    mu = wJ0 / where(windmill, vp, 1.0)
+    x = where(windmill, mu, lam)  # in [0, 1]
     lam_s = 1.0 - 0.25 * r / J0
     stalled = x < lam_s
-    x_st = jnp.where(stalled, x, 0.0)  # keeps 1 - x_st^n > 0 in the unused branch
-    ratio = jnp.where(stalled, (1.0 - lam_s) / (1.0 - x_st**propeller.n),
+    x_st = where(stalled, x, 0.0)  # keeps 1 - x_st^n > 0 in the unused branch
+    ratio = where(stalled, (1.0 - lam_s) / (1.0 - x_st**propeller.n),
                       1.0 / _geometric_sum(x, propeller.n))  # (1 - max(x, lam_s)) / (1 - x^n)
     half_rho_V2_F0 = 0.5 * density * (v_axial**2 + (r * w) ** 2) * F0
     thrust_x = half_rho_V2_F0 * (1.0 - jnp.maximum(x, lam_s)) / (1.0 - lam_c)
     torque_scale = half_rho_V2_F0 * J0 / (eta_c * beta * (1.0 - lam_c))
     torque_x = torque_scale * ratio
     torque_1 = torque_scale / propeller.n  # tau(1): ratio(1) = 1/n
-    thrust = jnp.where(windmill, -thrust_x, thrust_x)
-    torque = jnp.where(windmill, 2.0 * torque_1 - torque_x, torque_x)
+    thrust = where(windmill, -thrust_x, thrust_x)
+    torque = where(windmill, 2.0 * torque_1 - torque_x, torque_x)
     return thrust, torque
 
 
@@ -357,25 +358,25 @@ def _yasim_forces(propeller: Propeller, v_axial, omega, density, J):
     lam = (vp / w) / J  # YASim's order of operations (its lambda == 1 test is exact)
     # YASim moves lambda = 1 exactly to 0.9999 (its thrust / gamma is 0/0 there): the same
     # value, with the derivative of lambda itself (the geometric sum below has no pole)
-    lam = jnp.where(lam == 1.0, lam - 1e-4, lam)
+    lam = where(lam == 1.0, lam - 1e-4, lam)
     C = (1.0 - lam) / (1.0 - lam_c)
     capped = C > propeller.C_max
-    C_cap = jnp.where(capped, propeller.C_max, 1.0)  # no inf in the unselected branch
-    C = jnp.where(capped, C_cap, C)
+    C_cap = where(capped, propeller.C_max, 1.0)  # no inf in the unselected branch
+    C = where(capped, C_cap, C)
     thrust = half_rho_V2_F0 * C
     torque_scale = half_rho_V2_F0 * J / (eta_c * beta * (1.0 - lam_c))
     # lambda <= 1: torque = thrust / gamma, gamma = (eta_c beta / J)(1 - lambda^n); uncapped
     # that is torque_scale / (1 + lambda + ... + lambda^(n-1)) (no 0/0 at lambda = 1)
     x = jnp.minimum(lam, 1.0)
     normal = torque_scale / _geometric_sum(x, n)
-    lam_cap = jnp.where(capped, lam, 0.0)  # capped implies lambda < 1
+    lam_cap = where(capped, lam, 0.0)  # capped implies lambda < 1
     capped_torque = (half_rho_V2_F0 * C_cap * J
                      / (eta_c * beta * (1.0 - lam_cap**n)))
     # lambda > 1: from tau(1) = torque_scale / n down to 0 at YASIM_WINDMILL_LAMBDA, linearly
     windmill = lam > 1.0
     falling = 1.0 - (lam - 1.0) / (YASIM_WINDMILL_LAMBDA - 1.0)
-    torque = jnp.where(windmill, torque_scale / n * falling,
-                       jnp.where(capped, capped_torque, normal))
+    torque = where(windmill, torque_scale / n * falling,
+                       where(capped, capped_torque, normal))
     return thrust, torque
 
 
@@ -423,11 +424,11 @@ def slipstream_speed(thrust, v_axial, density, radius):
     **Returns:** ``2 v_i`` m/s, >= 0.
     """
     dtype = jnp.result_type(thrust, v_axial, density, radius, float)
-    t = jnp.where(thrust > 0, thrust, 0.0)
-    vp = jnp.where(v_axial > 0, v_axial, 0.0)
+    t = where(thrust > 0, thrust, 0.0)
+    vp = where(v_axial > 0, v_axial, 0.0)
     disk = jnp.pi * (radius * (1.0 / SLIPSTREAM_RADIUS_FRACTION)) ** 2
     c = 2.0 * t / (density * disk)
     s = vp * vp + c
     flowing = s > jnp.finfo(dtype).tiny ** 0.5
-    v_jet = jnp.sqrt(jnp.where(flowing, s, 1.0))
-    return jnp.where(flowing, c / jnp.where(flowing, vp + v_jet, 1.0), 0.0)
+    v_jet = jnp.sqrt(where(flowing, s, 1.0))
+    return where(flowing, c / where(flowing, vp + v_jet, 1.0), 0.0)

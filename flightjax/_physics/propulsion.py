@@ -45,7 +45,7 @@ from .controls import ENGINE_DEFAULTS
 from .engine import EngineControls, PistonEngine, needs_air, shaft_torque
 from .governor import effective_J0, pitch_rate
 from .jet import Jet, JetControls, jet_direction, jet_thrust
-from .layout import keep, to_kernel, total
+from .layout import keep, to_kernel, total, where
 from .linalg import cross, dot
 from .propeller import Propeller, propeller_forces, slipstream_speed
 from .thruster import Thruster, thruster_thrust
@@ -260,12 +260,12 @@ def propulsion_kernel(pc: PropulsionCoefficients, prop_omega, prop_pitch, v_air,
             wash = slipstream_speed(thrust, v_axial, rho, props.radius)
         Fp = tuple(thrust * a[i] for i in range(3))
         rxF = cross(r, Fp)
-        w = jnp.where(prop_omega >= 0, prop_omega, 0.0)
+        w = where(prop_omega >= 0, prop_omega, 0.0)
         F = [total(Fp[i]) for i in range(3)]
         M = [total(rxF[i] - props.spin * tau_shaft * a[i]) for i in range(3)]
         h = [total(props.spin * props.inertia * w * a[i]) for i in range(3)]
         omega_dot = (tau_shaft - tau_prop) * inv_inertia
-        omega_dot = jnp.where(prop_omega <= 0, jnp.maximum(omega_dot, 0.0), omega_dot)
+        omega_dot = where(prop_omega <= 0, jnp.maximum(omega_dot, 0.0), omega_dot)
         pitch_dot = jnp.broadcast_to(pitch_rate(props, prop_omega, prop_pitch, tgt, fea),
                                      omega_dot.shape)
     F_jet = F_thr = None

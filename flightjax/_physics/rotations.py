@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from .layout import where
 from .linalg import matvec
 
 __all__ = [
@@ -103,7 +104,7 @@ def matrix_to_quat(R):
     q3 = jnp.stack([(R[1, 0] - R[0, 1]) / s3, (R[0, 2] + R[2, 0]) / s3,
                     (R[1, 2] + R[2, 1]) / s3, s3 / 4])
     q = jnp.select([k == 0, k == 1, k == 2], [q0, q1, q2], q3)
-    q = jnp.where(q[0] < 0, -q, q)
+    q = where(q[0] < 0, -q, q)
     return quat_normalize(q)
 
 

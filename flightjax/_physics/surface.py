@@ -36,7 +36,7 @@ import numpy as np
 
 from .. import _validation as val
 from .controls import SURFACE_CHANNELS
-from .layout import keep, to_kernel, total
+from .layout import keep, to_kernel, total, where
 from .linalg import cross
 from .rotations import axis_angle_matrix
 
@@ -511,11 +511,11 @@ def prepare_surfaces(surfaces: Surface, cg_b, n_lanes: int = 0, batched: bool = 
     sp = k(surfaces.stall_peak, 1)
     c_s = jnp.stack([sp[0], sp[0], sp[1], sp[1]])
     a_pos = jnp.stack([sa[0], sa[0], sa[2], sa[2]])
-    a_p = jnp.where(a_pos > 0, a_pos, sa)
-    a_p_safe = jnp.where(a_p > 0, a_p, 1.0)
-    w_safe = jnp.where(sw > 0, sw, 1.0)
+    a_p = where(a_pos > 0, a_pos, sa)
+    a_p_safe = where(a_p > 0, a_p, 1.0)
+    w_safe = where(sw > 0, sw, 1.0)
     stall = sa > 0  # a case without a stall angle has f_s = 1: boost 1, t = 0
-    inv_w = jnp.where(stall, 1.0 / w_safe, 0.0)
+    inv_w = where(stall, 1.0 / w_safe, 0.0)
     yasim = None
     if surfaces.extended:
         yasim = {f: k(getattr(surfaces, f)) for f in YASIM_TERMS}
@@ -531,7 +531,7 @@ def prepare_surfaces(surfaces: Surface, cg_b, n_lanes: int = 0, batched: bool = 
         r_b=k(surfaces.position_b, 1) - cg, axes=k(surfaces.axes_b, 2, reverse=True),
         gain=k(surfaces.control_gain, 1), half_c0=0.5 * k(surfaces.c0), cz=k(surfaces.cz),
         cz0=k(surfaces.cz0), inv_w=inv_w, t0=sa * inv_w,
-        boost=jnp.where(stall, c_s / (2 * a_p_safe), 1.0), yasim=yasim, wash=wash)
+        boost=where(stall, c_s / (2 * a_p_safe), 1.0), yasim=yasim, wash=wash)
 
 
 def surface_frames(s: SurfaceCoefficients, inputs=None) -> SurfaceFrames:
@@ -561,7 +561,7 @@ def _flow_case(ux, uz, a):
     3.1): forward (``u_x < 0``) or reverse, positive (``u_z >= 0``) or negative."""
     forward = ux < 0
     positive = uz >= 0
-    return jnp.where(forward, jnp.where(positive, a[0], a[1]), jnp.where(positive, a[2], a[3]))
+    return where(forward, where(positive, a[0], a[1]), where(positive, a[2], a[3]))
 
 
 def stall_factor_s(s: SurfaceCoefficients, ux, uz, slat_shift=None):
@@ -579,12 +579,12 @@ def stall_factor_s(s: SurfaceCoefficients, ux, uz, slat_shift=None):
     inv_w, t0, boost = (_flow_case(ux, uz, a) for a in (s.inv_w, s.t0, s.boost))
     if slat_shift is not None:  # t0 = a_s / w_s of case 0 moves by shift / w_s
         case0 = (ux < 0) & (uz >= 0)
-        t0 = t0 + jnp.where(case0, slat_shift * inv_w, 0.0)
+        t0 = t0 + where(case0, slat_shift * inv_w, 0.0)
     dtype = jnp.result_type(ux, inv_w)
     abs_ux = jnp.abs(ux)
     edgewise = abs_ux <= jnp.finfo(dtype).tiny ** 0.25
-    alpha = jnp.abs(uz) / jnp.where(edgewise, 1.0, abs_ux)
-    t = jnp.clip(jnp.where(edgewise, 1.0, alpha * inv_w - t0), 0.0, 1.0)
+    alpha = jnp.abs(uz) / where(edgewise, 1.0, abs_ux)
+    t = jnp.clip(where(edgewise, 1.0, alpha * inv_w - t0), 0.0, 1.0)
     phi = t * t * (3 - 2 * t)
     return boost * (1 - phi) + phi
 
@@ -625,14 +625,14 @@ def surface_force_s(s: SurfaceCoefficients, u, rho, act: SurfaceActuators | None
     ux, uy, uz = u[0], u[1], u[2]
     n2 = ux * ux + uy * uy + uz * uz
     moving = n2 > jnp.finfo(n2.dtype).tiny ** 0.5
-    n = jnp.where(moving, jnp.sqrt(jnp.where(moving, n2, 1.0)), 0.0)
+    n = where(moving, jnp.sqrt(where(moving, n2, 1.0)), 0.0)
     y = s.yasim
     if y is None:  # the note's law (3.5): every term of (3.7)-(3.12) at its neutral value
         f = stall_factor_s(s, ux, uz)
         qn = s.half_c0 * rho * n
         return jnp.stack([qn * ux, qn * uy, qn * (s.cz * f * uz + s.cz0 * n)]), None
     # the unit flow direction (zero at zero wind); every term below is O(1) in it
-    inv_n = jnp.where(moving, 1.0 / jnp.where(moving, n, 1.0), 0.0)
+    inv_n = where(moving, 1.0 / where(moving, n, 1.0), 0.0)
     ex, ey, ez = ux * inv_n, uy * inv_n, uz * inv_n
     zero = jnp.zeros_like(ex)
     flap, slat, spoiler, incidence = (
@@ -646,32 +646,32 @@ def surface_force_s(s: SurfaceCoefficients, u, rho, act: SurfaceActuators | None
     # flap lift (3.8), faded out with |u_z| through the unshifted forward stall
     has_stall = y["alpha0"] > 0
     fade_t = jnp.clip((jnp.abs(ez_s) - y["alpha0"]) * y["inv_w0"], 0.0, 1.0)
-    fade = jnp.where(has_stall, 1.0 - _smoothstep(fade_t), 0.0)
+    fade = where(has_stall, 1.0 - _smoothstep(fade_t), 0.0)
     flap_lift = s.cz * flap * y["flap_lift"] * y["flap_effectiveness"] * fade
     Z = s.cz * ez_s + s.cz0 + excess + flap_lift
     X = ex
     tr = y["transonic"] > 0
     if speed_of_sound is not None:  # (3.12): Prandtl-Glauert factor, wave drag
         mach = n / speed_of_sound
-        m_lo = jnp.where(mach < 0.8, mach, 0.0)
-        m_hi = jnp.where(mach >= 1.2, mach, 2.0)
-        pg = jnp.where(mach < 0.8, 1.0 / jnp.sqrt(1.0 - m_lo * m_lo),
-                       jnp.where(mach < 1.2, -1.7671 + mach * (0.4495 + mach * (
+        m_lo = where(mach < 0.8, mach, 0.0)
+        m_hi = where(mach >= 1.2, mach, 2.0)
+        pg = where(mach < 0.8, 1.0 / jnp.sqrt(1.0 - m_lo * m_lo),
+                       where(mach < 1.2, -1.7671 + mach * (0.4495 + mach * (
                            10.3423 - 6.9237 * mach)), 2.0 / ((m_hi * m_hi - 1.0) * jnp.pi)))
-        Z = jnp.where(tr, Z * pg, Z)
+        Z = where(tr, Z * pg, Z)
         over = jnp.maximum(jnp.minimum(mach, 1.0) - y["mcrit"], 0.0)
-        wave = jnp.where(tr & (mach > y["mcrit"]), 9.5 * over ** 2.8 + 0.00193, 0.0)
+        wave = where(tr & (mach > y["mcrit"]), 9.5 * over ** 2.8 + 0.00193, 0.0)
         X = X + wave
     # control drag (3.9): flaps, spoilers, slats
     D = y["cx"] * X
-    cz_safe = jnp.where(s.cz > 0, s.cz, 1.0)
-    cz0_y = jnp.where(s.cz > 0, s.cz0 / cz_safe, 0.0)      # YASim's camber lift per unit cz
+    cz_safe = where(s.cz > 0, s.cz, 1.0)
+    cz0_y = where(s.cz > 0, s.cz0 / cz_safe, 0.0)      # YASim's camber lift per unit cz
     fl = y["flap_lift"]
-    fl_safe = jnp.where(fl != 0, fl, 1.0)
-    up = jnp.where(fl != 0, jnp.maximum(-flap - cz0_y / fl_safe, 0.0), 0.0)
-    q_f = jnp.where(flap >= 0, flap, up)
+    fl_safe = where(fl != 0, fl, 1.0)
+    up = where(fl != 0, jnp.maximum(-flap - cz0_y / fl_safe, 0.0), 0.0)
+    q_f = where(flap >= 0, flap, up)
     d_flap = jnp.abs(Z * (fl - cz0_y) * y["alpha0"] * q_f)
-    D = (D + jnp.where(D >= 0, d_flap, -d_flap)) * (1 + q_f * (y["flap_drag"] - 1)) \
+    D = (D + where(D >= 0, d_flap, -d_flap)) * (1 + q_f * (y["flap_drag"] - 1)) \
         * (1 + spoiler * (y["spoiler_drag"] - 1)) * (1 + slat * (y["slat_drag"] - 1))
     Y = y["cy"] * ey
     # YASim's "induced drag" term, along the sheared flow direction (3.9)
