@@ -113,8 +113,11 @@ def rollout(prep: dk.Prepared, y0: State, dt, ctrl, wind, *, n_lanes: int, n_ste
             # jacfwd of 4 s segments compiled in 39 s unrolled, 15 s looped (its solve
             # ran 0.25 s and 0.22 s; benchmarks/compare_revisions.py, 2026-12-16)
             return dk.renormalize(rk4_step(f, y, dt))
-        if not n_lanes:
-            return dk.renormalize(rk4_step_looped(f, y, dt))
+        # the stages rematerialised under reverse mode (nothing changes in forward mode):
+        # for one aircraft under vmap (jax.grad of vmap(simulate), 64 x 1024 steps) the
+        # reverse pass stored every stage's intermediates, and with the stage inputs only
+        # it compiled in 16 s instead of 25 s and ran 1.26 s instead of 1.29 s (best of 10,
+        # medians 1.63 and 1.90; in-process A/B, 2026-12-17)
         return dk.renormalize(rk4_step_looped(f, y, dt, remat=True))
 
     args = (prep, ctrl, wind, dt)
