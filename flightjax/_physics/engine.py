@@ -387,11 +387,11 @@ def yasim_charge_target(engine: YasimPistonEngine, controls: EngineControls, ome
     xs = where(pos, x, 1.0)
     # 1.795206541 * 0.55620178^x * x^1.246708471: 1 near the rated speed, 0 at rest
     rpm_factor = where(pos, 1.795206541 * jnp.exp(xs * np.log(0.55620178)
-                                                      + 1.246708471 * jnp.log(xs)), 0.0)
+                                                  + 1.246708471 * jnp.log(xs)), 0.0)
     target = 1.0 + controls.boost * (engine.turbo_mul - 1.0) * rpm_factor
     running = _running(controls, omega_e)
     lagged = where(_supercharged_or_running(engine, running), target,
-                       1.0 + 0.25 * (target - 1.0))
+                   1.0 + 0.25 * (target - 1.0))
     return target, lagged
 
 
@@ -424,7 +424,7 @@ def yasim_piston_torque(engine: YasimPistonEngine, controls: EngineControls, ome
     ok = ratio > 0
     # manifold density mp / (R_p T (mp/P)^(2/7)) = P / (R_p T) (mp/P)^(5/7)
     rho_m = where(ok, P / (_R_PISTON * T)
-                      * jnp.exp((5.0 / 7.0) * jnp.log(where(ok, ratio, 1.0))), 0.0)
+                  * jnp.exp((5.0 / 7.0) * jnp.log(where(ok, ratio, 1.0))), 0.0)
     x = w / engine.omega_rated
     # fuel flow and burnable fuel per f_0 (the rated flow), divided by x = omega/omega_r:
     # both are proportional to x, which cancels from their ratio and from the torque

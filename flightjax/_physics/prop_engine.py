@@ -181,7 +181,7 @@ def _solve(propeller, engine, controls, v_axial, air, omega_set, J_fixed, omega_
     x_gov = _bisect(lambda x: d_gov(P, E, C, V, A, x), lo, hi, n_iter + 8)
     x_gov = _implicit(lambda x: d_gov(propeller, engine, controls, v_axial, air, x), x_gov)
     J_gov = where(d_coarse >= 0, propeller.J0_coarse,
-                      where(d_fine <= 0, propeller.J0_fine, jnp.exp(x_gov)))
+                  where(d_fine <= 0, propeller.J0_fine, jnp.exp(x_gov)))
 
     # fixed pitch: the engine speed, on log omega, bracketed from YASim's start in the
     # direction its loop walks (the first sign change it would meet)

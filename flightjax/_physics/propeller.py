@@ -336,7 +336,7 @@ def propeller_forces(propeller: Propeller, v_axial, omega, density, *, J0=None):
     stalled = x < lam_s
     x_st = where(stalled, x, 0.0)  # keeps 1 - x_st^n > 0 in the unused branch
     ratio = where(stalled, (1.0 - lam_s) / (1.0 - x_st**propeller.n),
-                      1.0 / _geometric_sum(x, propeller.n))  # (1 - max(x, lam_s)) / (1 - x^n)
+                  1.0 / _geometric_sum(x, propeller.n))  # (1 - max(x, lam_s)) / (1 - x^n)
     half_rho_V2_F0 = 0.5 * density * (v_axial**2 + (r * w) ** 2) * F0
     thrust_x = half_rho_V2_F0 * (1.0 - jnp.maximum(x, lam_s)) / (1.0 - lam_c)
     torque_scale = half_rho_V2_F0 * J0 / (eta_c * beta * (1.0 - lam_c))
@@ -376,7 +376,7 @@ def _yasim_forces(propeller: Propeller, v_axial, omega, density, J):
     windmill = lam > 1.0
     falling = 1.0 - (lam - 1.0) / (YASIM_WINDMILL_LAMBDA - 1.0)
     torque = where(windmill, torque_scale / n * falling,
-                       where(capped, capped_torque, normal))
+                   where(capped, capped_torque, normal))
     return thrust, torque
 
 

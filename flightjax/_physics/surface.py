@@ -656,8 +656,8 @@ def surface_force_s(s: SurfaceCoefficients, u, rho, act: SurfaceActuators | None
         m_lo = where(mach < 0.8, mach, 0.0)
         m_hi = where(mach >= 1.2, mach, 2.0)
         pg = where(mach < 0.8, 1.0 / jnp.sqrt(1.0 - m_lo * m_lo),
-                       where(mach < 1.2, -1.7671 + mach * (0.4495 + mach * (
-                           10.3423 - 6.9237 * mach)), 2.0 / ((m_hi * m_hi - 1.0) * jnp.pi)))
+                   where(mach < 1.2, -1.7671 + mach * (0.4495 + mach * (
+                       10.3423 - 6.9237 * mach)), 2.0 / ((m_hi * m_hi - 1.0) * jnp.pi)))
         Z = where(tr, Z * pg, Z)
         over = jnp.maximum(jnp.minimum(mach, 1.0) - y["mcrit"], 0.0)
         wave = where(tr & (mach > y["mcrit"]), 9.5 * over ** 2.8 + 0.00193, 0.0)
