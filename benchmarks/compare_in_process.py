@@ -36,6 +36,8 @@ import subprocess
 import sys
 import tempfile
 
+from compare_revisions import CASES, _worktree
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 MEASUREMENTS = ("gradient", "fit", "single", "trim")
 
@@ -44,7 +46,8 @@ import importlib, json, sys, time, warnings
 sys.path.insert(0, sys.argv[1])
 names, what, calls, cfg = sys.argv[2].split(","), sys.argv[3], int(sys.argv[4]), sys.argv[5]
 mods = [importlib.import_module(n) for n in names]
-import equinox as eqx, jax, jax.numpy as jnp, numpy as np
+import jax, jax.numpy as jnp, numpy as np, equinox as eqx
+''' + CASES + r'''
 warnings.simplefilter("ignore")
 DT = 1 / 120
 
@@ -53,24 +56,10 @@ def make(fj):
     ac = fj.load_aircraft(cfg).aircraft
     r = fj.trim(ac, 55.0, 1000.0)
     if what == "gradient":
-        B, n = 64, 1024
-        states = jax.tree.map(lambda x: jnp.broadcast_to(x, (B,) + x.shape), r.state)
-
-        def loss(c0):
-            a = eqx.tree_at(lambda a: a.surfaces.c0, ac, c0)
-            tr = jax.vmap(lambda s: fj.simulate(a, s, DT, n, controls=r.controls))(states)
-            return jnp.sum(tr.p_w[:, -1, 2])
-
-        g = jax.jit(jax.grad(loss))
+        g = jax.jit(jax.grad(gradient_loss(fj, ac, r, DT)))
         return lambda: g(ac.surfaces.c0)
     if what == "fit":
-        mn = importlib.import_module(fj.__name__ + ".manoeuvres")
-        data = fj.synthetic_flight(ac, r.state, r.controls,
-                                   mn.input_3211("elevator", 0.1, 0.5, 0.5), seconds=4.0,
-                                   dt=0.02, key=jax.random.PRNGKey(0))
-        wing = np.array([nm.startswith("wing[") for nm in ac.surface_names])
-        guess = eqx.tree_at(lambda a: a.surfaces.c0, ac,
-                            ac.surfaces.c0 * np.where(wing, 1.3, 1.0))
+        guess, data = fit_case(fj, ac, r)
         return lambda: fj.fit(guess, data, ["wing*.c0"], steps=10).theta
     if what == "single":
         return lambda: fj.simulate(ac, r.state, DT, 2000, controls=r.controls).p_w
@@ -94,13 +83,6 @@ for i in range(calls):
         times[k].append(time.perf_counter() - t)
 print(json.dumps({"first": first, "times": times}))
 '''
-
-
-def _worktree(rev: str, where: pathlib.Path) -> pathlib.Path:
-    path = where / ("tree_" + rev.replace("/", "_"))
-    subprocess.run(["git", "worktree", "add", "--detach", "-q", str(path), rev], cwd=ROOT,
-                   check=True)
-    return path
 
 
 def main(argv=None):

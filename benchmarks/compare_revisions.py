@@ -31,6 +31,37 @@ import tempfile
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
+#: The cases this script and compare_in_process.py both measure: source run inside their
+#: workers, after ``import jax, jax.numpy as jnp, numpy as np, equinox as eqx``; `fj` is one
+#: revision's flightjax module, `ac` its aircraft and `r` its trim.
+CASES = r'''
+import importlib
+
+
+def gradient_loss(fj, ac, r, dt, B=64, n=1024):
+    """The final altitude of `B` aircraft after `n` steps of ``vmap(simulate)``, as a
+    function of every surface's c0."""
+    states = jax.tree.map(lambda x: jnp.broadcast_to(x, (B,) + x.shape), r.state)
+
+    def loss(c0):
+        a = eqx.tree_at(lambda a: a.surfaces.c0, ac, c0)
+        tr = jax.vmap(lambda s: fj.simulate(a, s, dt, n, controls=r.controls))(states)
+        return jnp.sum(tr.p_w[:, -1, 2])
+
+    return loss
+
+
+def fit_case(fj, ac, r):
+    """``(guess, data)``: a 4 s 3-2-1-1 flight of the truth, and the truth with the wing's
+    c0 scaled by 1.3."""
+    mn = importlib.import_module(fj.__name__ + ".manoeuvres")
+    data = fj.synthetic_flight(ac, r.state, r.controls, mn.input_3211("elevator", 0.1, 0.5, 0.5),
+                               seconds=4.0, dt=0.02, key=jax.random.PRNGKey(0))
+    wing = np.array([nm.startswith("wing[") for nm in ac.surface_names])
+    guess = eqx.tree_at(lambda a: a.surfaces.c0, ac, ac.surfaces.c0 * np.where(wing, 1.3, 1.0))
+    return guess, data
+'''
+
 _WORKER = r'''
 import json, sys, time
 sys.path.insert(0, sys.argv[1])
@@ -41,6 +72,7 @@ if hasattr(fj, "configure_cpu_devices"):
     except Exception:
         pass
 import jax, jax.numpy as jnp, numpy as np, equinox as eqx
+''' + CASES + r'''
 what = sys.argv[2]
 cfg = sys.argv[3]
 DT = 1 / 120
@@ -72,14 +104,7 @@ elif what == "single":
     out["value"] = n / t
     out["unit"] = "steps/s"
 elif what == "gradient":
-    B, n = 64, 1024
-    states = jax.tree.map(lambda x: jnp.broadcast_to(x, (B,) + x.shape), r.state)
-
-    def loss(c0):
-        a = eqx.tree_at(lambda a: a.surfaces.c0, ac, c0)
-        tr = jax.vmap(lambda s: fj.simulate(a, s, DT, n, controls=r.controls))(states)
-        return jnp.sum(tr.p_w[:, -1, 2])
-
+    loss = gradient_loss(fj, ac, r, DT)
     # a user's own jit, with the compiler options flightjax documents (none before them)
     opts = dict(getattr(fj, "COMPILER_OPTIONS", {}))
     f = jax.jit(loss, compiler_options=opts)
@@ -94,11 +119,7 @@ elif what == "trim":
     out["value"] = t
     out["unit"] = "s"
 elif what == "fit":
-    from flightjax import manoeuvres as mn
-    data = fj.synthetic_flight(ac, r.state, r.controls, mn.input_3211("elevator", 0.1, 0.5, 0.5),
-                               seconds=4.0, dt=0.02, key=jax.random.PRNGKey(0))
-    wing = np.array([nm.startswith("wing[") for nm in ac.surface_names])
-    guess = eqx.tree_at(lambda a: a.surfaces.c0, ac, ac.surfaces.c0 * np.where(wing, 1.3, 1.0))
+    guess, data = fit_case(fj, ac, r)
     import warnings
     warnings.simplefilter("ignore")
     t0 = time.perf_counter()
