@@ -177,8 +177,7 @@ def trim_solve(aircraft: Aircraft, airspeed, altitude, climb_angle=0.0, heading=
     rtol = _lm.default_tolerance(dtype)
 
     def evaluate(z):
-        r = res_const(z)
-        J = jax.jacfwd(res_const)(z)
+        r, J = _lm.residuals_and_jacobian(res_const, z)
         # J itself rides along: the implicit correction below needs it at the solution
         return 0.5 * jnp.sum(r**2), (J.T @ J, J.T @ r, r, J)
 

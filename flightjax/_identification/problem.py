@@ -38,6 +38,7 @@ from .._physics.derivative import state_derivative
 from .._physics.rotations import quat_multiply, quat_to_matrix
 from .._physics.state import State
 from .._rollout.simulate import simulate_looped
+from .._solvers.levenberg_marquardt import residuals_and_jacobian
 from .._validation import InputError
 from .parameters import Param, ParameterSpace
 from .preprocessing import savgol_derivative, savgol_smooth
@@ -298,16 +299,6 @@ def _residual_functions(space: ParameterSpace, method, dt, L, sig):
     return space, residuals, None
 
 
-def _with_value(f):
-    """`f` returning its value twice: ``jax.jacfwd(_with_value(f), has_aux=True)`` gives
-    the Jacobian and the value from one forward pass."""
-    def f_and_value(*args):
-        y = f(*args)
-        return y, y
-
-    return f_and_value
-
-
 def normal_equations(problem: Problem, theta, local, arrays):
     """Residuals and the Gauss-Newton normal equations, using the block structure of the
     per-segment nuisance parameters (each segment's Jacobian is computed on its own).
@@ -318,17 +309,15 @@ def normal_equations(problem: Problem, theta, local, arrays):
     local, arrays = _constrain(problem.sharding, local, arrays)
     prior_r = space.prior_residuals(theta)
     prior_J = jax.jacfwd(space.prior_residuals)(theta)
-    # the residuals come out of the Jacobian's own forward pass (``has_aux``): evaluating
-    # them apart would run every rollout once more, in a loop of its own
     if problem.n_local == 0:
-        J, r = jax.jacfwd(_with_value(problem.residuals), has_aux=True)(theta, local, arrays)
+        r, J = residuals_and_jacobian(problem.residuals, theta, local, arrays)
         S = 0
         empty = jnp.zeros((S, theta.shape[0], 0)), jnp.zeros((S, 0, 0)), jnp.zeros((S, 0))
         return r, J.T @ J, J.T @ r, *empty
     seg = problem.segment_residuals
 
     def one(loc, a):
-        (Jg, Jl), r = jax.jacfwd(_with_value(seg), argnums=(0, 1), has_aux=True)(theta, loc, a)
+        r, (Jg, Jl) = residuals_and_jacobian(seg, theta, loc, a, argnums=(0, 1))
         return r, Jg.T @ Jg, Jg.T @ r, Jg.T @ Jl, Jl.T @ Jl, Jl.T @ r
 
     r, Hgg, gg, Hgl, Hll, gl = jax.vmap(one)(local, arrays)

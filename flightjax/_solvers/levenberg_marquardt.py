@@ -37,10 +37,22 @@ import jax
 import jax.numpy as jnp
 
 __all__ = ["LMCarry", "NormalEquations", "DenseNormalEquations", "iterate", "start",
-           "default_tolerance", "LAM_MIN", "LAM_MAX"]
+           "default_tolerance", "residuals_and_jacobian", "LAM_MIN", "LAM_MAX"]
 
 #: Bounds of the damping parameter.
 LAM_MIN, LAM_MAX = 1e-9, 1e9
+
+
+def residuals_and_jacobian(f, *args, argnums=0):
+    """``(f(*args), jax.jacfwd(f, argnums)(*args))`` from one forward-mode pass: the
+    Jacobian's own primal is the value (``has_aux``), so `f` is not evaluated a second
+    time beside it (for a rollout, a second loop of its own)."""
+    def f_and_value(*a):
+        y = f(*a)
+        return y, y
+
+    J, r = jax.jacfwd(f_and_value, argnums=argnums, has_aux=True)(*args)
+    return r, J
 
 
 def default_tolerance(dtype) -> float:
