@@ -1,3 +1,5 @@
+import pathlib
+
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -77,3 +79,51 @@ def test_bad_input(masses, positions, match):
 def test_singular_inertia_rejected_by_aircraft():
     with pytest.raises(fj.InputError, match="masses: the inertia tensor is singular"):
         fj.Aircraft.from_masses([1.0, 1.0], [[0, 0, 0], [1, 0, 0]])
+
+
+def _c172():
+    return fj.load_aircraft(pathlib.Path(__file__).parents[1] / "configs" / "c172.toml").aircraft
+
+
+def test_with_mass_properties_sets_mass_and_inertia_and_keeps_the_cg():
+    ac = _c172()
+    before = ac.mass_properties()
+    inertia = np.array([[2000.0, 4.5, 22.6], [4.5, 1900.0, 10.1], [22.6, 10.1, 3400.0]])
+    out = ac.with_mass_properties(850.0, inertia)
+    mp = out.mass_properties()
+    np.testing.assert_allclose(mp.mass, 850.0, rtol=1e-12)
+    np.testing.assert_allclose(mp.cg_b, before.cg_b, atol=1e-12)
+    np.testing.assert_allclose(mp.inertia_b, inertia, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(np.sum(out.masses), 850.0, rtol=1e-12)
+    np.testing.assert_allclose(out.masses / ac.masses, 850.0 / np.sum(ac.masses), rtol=1e-12)
+    # the mass alone: every inertia entry scales with it (the CG's lever arms unchanged)
+    scaled = ac.with_mass_properties(850.0).mass_properties()
+    np.testing.assert_allclose(scaled.inertia_b, before.inertia_b * 850.0 / before.mass,
+                               rtol=1e-12, atol=1e-9)
+    # the inertia alone: the mass stays
+    only = ac.with_mass_properties(inertia_b=inertia).mass_properties()
+    np.testing.assert_allclose(only.mass, before.mass, rtol=1e-12)
+    np.testing.assert_allclose(only.inertia_b, inertia, rtol=1e-12, atol=1e-9)
+
+
+def test_with_mass_properties_is_differentiable():
+    ac = _c172()
+    inertia = jnp.diag(jnp.array([2000.0, 1900.0, 3400.0]))
+
+    def f(m, i):  # (check_grads perturbs every entry: symmetrised, as a tensor must be)
+        i = 0.5 * (i + i.T)
+        return ac.with_mass_properties(m, i).mass_properties().inertia_inv_b[0, 0] * m
+
+    check_grads(f, (jnp.asarray(850.0), inertia), order=1, modes=("fwd", "rev"))
+
+
+@pytest.mark.parametrize("mass,inertia,match", [
+    (-1.0, None, r"mass: must be > 0, got -1.0"),
+    (np.nan, None, r"mass: must be finite, got nan"),
+    (None, np.eye(2), r"inertia_b: expected shape \(3, 3\), got \(2, 2\)"),
+    (None, [[1.0, 2.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], "inertia_b: must be symmetric"),
+    (None, np.diag([1.0, -1.0, 1.0]), "inertia_b: principal moments must be > 0"),
+])
+def test_with_mass_properties_bad_input(mass, inertia, match):
+    with pytest.raises(fj.InputError, match=match):
+        _c172().with_mass_properties(mass, inertia)

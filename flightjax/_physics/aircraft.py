@@ -174,6 +174,47 @@ class Aircraft(eqx.Module):
         :func:`flightjax.mass_properties`."""
         return _mass_properties(self.masses, self.mass_positions_b, self.inertia_offset_b)
 
+    def with_mass_properties(self, mass=None, inertia_b=None) -> Aircraft:
+        """A copy with a measured total mass and inertia (weight and balance), the CG kept.
+        (docs/model.md, equations 2.1-2.2a)
+
+        **Arguments:**
+
+        - `mass`: ``()`` kg, > 0: every point mass is scaled by ``mass / total``, so the CG
+          stays where it is; default the present total.
+        - `inertia_b`: ``(3, 3)`` kg m^2, symmetric, about the CG in body axes (FRD; the
+          off-diagonal entries are the tensor's, ``-I_xz`` for the product ``I_xz``):
+          `inertia_offset_b` becomes the difference from the (scaled) point masses' tensor;
+          default: the point masses' tensor scaled with them, the offset scaled too.
+
+        Raises :class:`flightjax.InputError` naming the argument for a mass that is not a
+        finite number > 0, or an inertia that is not a finite symmetric ``(3, 3)`` tensor
+        with positive principal moments.
+        """
+        total = jnp.sum(self.masses)
+        scale = 1.0
+        if mass is not None:
+            mass = as_array("mass", mass, ())
+            require_positive("mass", mass)
+            scale = mass / total
+        masses = self.masses * scale
+        offset = self.inertia_offset_b
+        if inertia_b is None:
+            offset = None if offset is None else offset * scale
+        else:
+            inertia_b = as_array("inertia_b", inertia_b, (3, 3))
+            if is_concrete(inertia_b):
+                i = np.asarray(inertia_b, dtype=float)
+                if not np.allclose(i, i.T, rtol=1e-9, atol=1e-9 * np.abs(i).max()):
+                    raise InputError(f"inertia_b: must be symmetric, got {i.tolist()}")
+                eig = np.linalg.eigvalsh(i)
+                if not eig[0] > 0:
+                    raise InputError("inertia_b: principal moments must be > 0, got "
+                                     f"{np.array2string(eig, precision=4)} kg m^2")
+            offset = inertia_b - _mass_properties(masses, self.mass_positions_b,
+                                                  None).inertia_b
+        return self.replace(masses=masses, inertia_offset_b=offset)
+
     def replace(self, **changes) -> Aircraft:
         """A copy with some fields replaced, validated."""
         fields = {k: getattr(self, k) for k in self.__dataclass_fields__}
