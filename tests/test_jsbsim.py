@@ -179,3 +179,64 @@ def test_phugoid_period_is_near_lanchester():
     # Lanchester's approximation: T = pi sqrt(2) V / g = 24.9 s at 55 m/s
     assert fit["period_s"] == pytest.approx(math.pi * math.sqrt(2) * 55 / 9.80665, rel=0.15)
     assert 0 < fit["damping_ratio"] < 0.3
+
+
+def test_trim_point_reports_weight_and_balance():
+    trim = fjs.trim_point("c172p", 55.0, 1000.0)
+    # the c172p file's default loading: 1500 lb empty + a 180 lb pilot + 2 x 100 lb fuel
+    assert trim["mass_kg"] == pytest.approx(1880.0 * 0.45359237, rel=1e-6)
+    inertia = trim["inertia_b_kgm2"]
+    assert inertia.shape == (3, 3) and np.array_equal(inertia, inertia.T)
+    # above the empty aircraft's 948, 1346, 1967 slug ft^2: pilot and fuel add to each
+    empty = np.array([948.0, 1346.0, 1967.0]) * 14.59390294 * 0.3048**2
+    assert np.all(np.diag(inertia) > empty) and np.all(np.linalg.eigvalsh(inertia) > 0)
+
+
+@pytest.fixture(scope="module")
+def small_inputs():
+    """5 s of small elevator, aileron and rudder doublets at 55 m/s, 1000 m."""
+    m = (mn.doublet("elevator", 0.02, 0.5, 1.0) + mn.doublet("aileron", 0.03, 1.0, 1.0)
+         + mn.doublet("rudder", 0.03, 2.0, 1.0))
+    return fjs.record("c172p", m, seconds=5.0, dt=DT)
+
+
+def test_linearization_predicts_jsbsims_small_motions(small_inputs):
+    """JSBSim's linearisation, mapped to flightjax's variables, units and signs, predicts
+    JSBSim's own response to small inputs: a wrong sign, unit or variable would miss by
+    the response itself or more."""
+    lin = fjs.linearize("c172p", 55.0, 1000.0)
+    assert lin.states == ("u", "v", "w", "p", "q", "r", "phi", "theta", "psi", "h")
+    assert lin.inputs == ("throttle", "elevator", "aileron", "rudder")
+    d = small_inputs
+    R = np.asarray(jax.vmap(rot.quat_to_matrix)(jnp.asarray(d.q_wb)))
+    e = np.unwrap(np.asarray(d.euler()), axis=0)
+    x = np.concatenate([np.einsum("nji,nj->ni", R, d.v_w), d.omega_b, e,
+                        -d.p_w[:, 2:3]], axis=1)
+    u = np.stack([d.throttle, d.elevator, d.aileron, d.rudder], axis=1)
+    dx, du = x - x[0], u - u[0]
+    y = np.zeros_like(dx)  # RK4 of dy/dt = A y + B du, du held over each step
+    for k in range(len(dx) - 1):
+        f = lambda z: lin.A @ z + lin.B @ du[k]  # noqa: B023, E731
+        k1 = f(y[k])
+        k2 = f(y[k] + DT / 2 * k1)
+        k3 = f(y[k] + DT / 2 * k2)
+        k4 = f(y[k] + DT * k3)
+        y[k + 1] = y[k] + DT / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    rms = lambda z: np.sqrt(np.mean(z**2, axis=0))  # noqa: E731
+    rel = dict(zip(lin.states, rms(y - dx) / rms(dx), strict=True))
+    # measured 2-5 % for these (the nonlinearity: it doubles when the inputs double);
+    # u is left out: JSBSim's linearisation has no propeller-speed state, and the
+    # speed's response (0.05 m/s here) is mostly the propeller's
+    for name in ("v", "w", "p", "q", "r", "phi", "psi"):
+        assert rel[name] < 0.1, (name, rel[name])
+    assert lin.B[4, 1] > 0 and lin.B[3, 2] > 0 and lin.B[5, 3] > 0  # pilot signs
+
+
+def test_trim_point_climbing():
+    level = fjs.trim_point("c172p", 55.0, 1000.0)
+    climb = fjs.trim_point("c172p", 55.0, 1000.0, climb_angle_deg=2.0)
+    # wings level, no sideslip: theta - alpha is the flight-path angle
+    assert climb["theta_rad"] - climb["alpha_rad"] == pytest.approx(math.radians(2.0), abs=1e-4)
+    assert climb["throttle"] > level["throttle"] + 0.02  # more power to climb
+    with pytest.raises(fj.InputError, match="climb_angle_deg: must be a number between"):
+        fjs.trim_point("c172p", 55.0, 1000.0, climb_angle_deg=95.0)

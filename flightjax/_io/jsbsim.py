@@ -47,10 +47,12 @@ from .._physics import rotations as rot
 from .._validation import InputError
 from .flight_data import FlightData
 
-__all__ = ["record", "trim_point", "record_phugoid", "steps_per_second",
+__all__ = ["record", "trim_point", "linearize", "record_phugoid", "steps_per_second",
            "JSBSimTrimError", "SIGNS"]
 
 FT = 0.3048  # m per ft
+SLUG = 14.59390294  # kg per slug
+SLUG_FT2 = SLUG * FT * FT  # kg m^2 per slug ft^2
 #: Sign from JSBSim's ``fcs/<channel>-cmd-norm`` to flightjax's pilot sign.
 SIGNS = {"elevator": -1.0, "aileron": 1.0, "rudder": -1.0}
 _TRIM_PROP = {"elevator": "pitch-trim", "aileron": "roll-trim", "rudder": "yaw-trim"}
@@ -95,14 +97,14 @@ def _new_fdm(aircraft: str, dt: float):
 
 
 def _trimmed_fdm(aircraft, airspeed_mps, altitude_m, dt, latitude_deg, longitude_deg,
-                 heading_deg, flaps=0.0):
+                 heading_deg, flaps=0.0, climb_angle_deg=0.0):
     for name, v in (("airspeed_mps", airspeed_mps), ("altitude_m", altitude_m), ("dt", dt)):
         if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
             raise InputError(f"{name}: must be a finite number > 0, got {v!r}")
     fdm = _new_fdm(aircraft, dt)
     fdm["ic/h-sl-ft"] = altitude_m / FT
     fdm["ic/vt-fps"] = airspeed_mps / FT
-    fdm["ic/gamma-deg"] = 0.0
+    fdm["ic/gamma-deg"] = climb_angle_deg
     fdm["ic/psi-true-deg"] = heading_deg
     fdm["ic/lat-geod-deg"] = latitude_deg
     fdm["ic/long-gc-deg"] = longitude_deg
@@ -141,28 +143,107 @@ def _trim_values(cmds: dict) -> dict:
 
 
 def trim_point(aircraft: str = "c172p", airspeed_mps: float = 55.0, altitude_m: float = 1000.0,
-               *, latitude_deg: float = 45.0, heading_deg: float = 0.0) -> dict:
-    """JSBSim's own trim of straight and level flight.
+               *, latitude_deg: float = 45.0, heading_deg: float = 0.0,
+               climb_angle_deg: float = 0.0) -> dict:
+    """JSBSim's own trim of straight flight, level or at a steady climb angle.
 
     **Arguments:** `aircraft`: JSBSim model name; `airspeed_mps`: true airspeed, m/s;
-    `altitude_m`: above sea level, m; `latitude_deg`, `heading_deg`: where and which way.
+    `altitude_m`: above sea level, m; `latitude_deg`, `heading_deg`: where and which way;
+    `climb_angle_deg`: flight-path angle, deg (positive climbing; default level).
 
     **Returns:** ``{"alpha_rad", "theta_rad", "throttle", "elevator", "aileron", "rudder",
-    "prop_omega_radps", "gravity_mps2"}``: controls normalised with flightjax's pilot signs
-    (positive elevator = nose up), propeller speed of engine 0 (rad/s) and the effective
-    gravity (specific force magnitude in the trim, m/s^2).
+    "prop_omega_radps", "gravity_mps2", "mass_kg", "inertia_b_kgm2"}``: controls normalised
+    with flightjax's pilot signs (positive elevator = nose up), propeller speed of engine 0
+    (rad/s), the effective gravity (specific force magnitude in the trim, m/s^2), and
+    JSBSim's weight and balance at the trim: total mass (kg) and the inertia tensor about
+    the CG, ``(3, 3)`` kg m^2 in body axes (see :func:`mass_properties`).
 
     **Raises:** :class:`JSBSimTrimError` if the trim fails.
     """
+    if not (isinstance(climb_angle_deg, int | float) and abs(climb_angle_deg) < 90):
+        raise InputError("climb_angle_deg: must be a number between -90 and 90, got "
+                         f"{climb_angle_deg!r}")
     fdm = _trimmed_fdm(aircraft, airspeed_mps, altitude_m, 1 / 120, latitude_deg, 0.0,
-                       heading_deg)
+                       heading_deg, climb_angle_deg=climb_angle_deg)
     out = {"alpha_rad": fdm["aero/alpha-rad"], "theta_rad": fdm["attitude/theta-rad"],
            **_trim_values(_cmds(fdm))}
     out.pop("flaps")
     out["prop_omega_radps"] = fdm[_engine_prop(fdm, "propeller-rpm", 0)] * math.pi / 30
     f = [fdm[f"forces/fb{a}-total-lbs"] for a in "xyz"]
     out["gravity_mps2"] = float(np.linalg.norm(f)) / fdm["inertia/mass-slugs"] * FT
-    return out
+    return out | _mass_properties(fdm)
+
+
+def _mass_properties(fdm) -> dict:
+    """JSBSim's total mass (kg) and inertia tensor about the CG (kg m^2, body axes).
+
+    JSBSim's body axes are FRD like flightjax's. Its ``inertia/ixz-slugs_ft2`` is the
+    product of inertia ``I_xz``; the tensor's entry is ``-I_xz`` (equation 2.2's
+    convention). For the c172p it is 1 % of ``I_xx``.
+    """
+    i = {a: fdm[f"inertia/i{a}-slugs_ft2"] * SLUG_FT2 for a in ("xx", "yy", "zz", "xy",
+                                                               "xz", "yz")}
+    inertia = np.array([[i["xx"], -i["xy"], -i["xz"]], [-i["xy"], i["yy"], -i["yz"]],
+                        [-i["xz"], -i["yz"], i["zz"]]])
+    return {"mass_kg": fdm["inertia/mass-slugs"] * SLUG, "inertia_b_kgm2": inertia}
+
+
+#: JSBSim's linearisation variables -> (flightjax name, SI factor); JSBSim's ``Rpm0``,
+#: ``Latitude`` and ``Longitude`` are left out (see :func:`linearize`).
+_LIN_STATES = {"Vt": FT, "Alpha": 1.0, "Beta": 1.0, "P": 1.0, "Q": 1.0, "R": 1.0,
+               "Phi": 1.0, "Theta": 1.0, "Psi": 1.0, "Alt": FT}
+_LIN_INPUTS = {"throttle": ("ThtlCmd", 1.0), "elevator": ("DeCmd", SIGNS["elevator"]),
+               "aileron": ("DaCmd", SIGNS["aileron"]), "rudder": ("DrCmd", SIGNS["rudder"])}
+LINEAR_STATES = ("u", "v", "w", "p", "q", "r", "phi", "theta", "psi", "h")
+
+
+def linearize(aircraft: str = "c172p", airspeed_mps: float = 55.0, altitude_m: float = 1000.0,
+              *, latitude_deg: float = 45.0, heading_deg: float = 0.0):
+    """JSBSim's own linearisation about its straight and level trim, in flightjax's
+    variables, units and signs: a :class:`flightjax.Linearization` comparable with
+    :func:`flightjax.linearize`'s at the same state.
+
+    JSBSim's ``FGLinearization`` differentiates its equations of motion numerically in
+    ``(Vt, alpha, beta, p, q, r, phi, theta, psi, altitude)`` (plus propeller speed,
+    latitude and longitude); this maps them to body velocities with the exact Jacobian of
+    ``u = V cos(alpha) cos(beta)``, ``v = V sin(beta)``, ``w = V sin(alpha) cos(beta)``
+    (``A -> G A G^-1``, ``B -> G B``) and to SI units, and the inputs to flightjax's
+    normalised controls and pilot signs (:data:`SIGNS`).
+
+    The propeller speed is left out: perturbing JSBSim's ``Rpm0`` changes none of its
+    forces (the propeller takes its speed from the engine model), so its column is zero;
+    JSBSim's throttle column therefore holds the thrust's response at the trim's engine
+    state, comparable with a flightjax linearisation whose propeller speed is eliminated
+    quasi-statically. Position (latitude, longitude) is left out; altitude ``h`` is kept.
+
+    **Arguments:** as for :func:`trim_point`.
+
+    **Returns:** :class:`flightjax.Linearization` with ``states = ("u", "v", "w", "p", "q",
+    "r", "phi", "theta", "psi", "h")`` (m/s, rad/s, rad, m) and ``inputs = ("throttle",
+    "elevator", "aileron", "rudder")``.
+
+    **Raises:** :class:`JSBSimTrimError` if the trim fails.
+    """
+    from .._analysis.linearize import Linearization
+
+    fdm = _trimmed_fdm(aircraft, airspeed_mps, altitude_m, 1 / 120, latitude_deg, 0.0,
+                       heading_deg)
+    lin = _jsbsim().FGLinearization(fdm)
+    A, B = np.array(lin.system_matrix), np.array(lin.input_matrix)
+    xi = [list(lin.x_names).index(n) for n in _LIN_STATES]
+    sx = np.array(list(_LIN_STATES.values()))
+    ui = [list(lin.u_names).index(n) for n, _ in _LIN_INPUTS.values()]
+    su = np.array([sign for _, sign in _LIN_INPUTS.values()])
+    A = A[np.ix_(xi, xi)] * sx[:, None] / sx[None, :]
+    B = B[np.ix_(xi, ui)] * sx[:, None] * su[None, :]
+    x0 = np.array(lin.x0)
+    V, alpha, beta = x0[xi[0]] * FT, x0[xi[1]], x0[xi[2]]
+    ca, sa, cb, sb = math.cos(alpha), math.sin(alpha), math.cos(beta), math.sin(beta)
+    G = np.eye(len(xi))  # d(u, v, w)/d(V, alpha, beta)
+    G[:3, :3] = [[ca * cb, -V * sa * cb, -V * ca * sb], [sb, 0.0, V * cb],
+                 [sa * cb, V * ca * cb, -V * sa * sb]]
+    return Linearization(G @ A @ np.linalg.inv(G), G @ B, LINEAR_STATES,
+                         tuple(_LIN_INPUTS))
 
 
 def _x64():
