@@ -68,6 +68,53 @@ def test_parameter_space_names_patterns_and_transforms(c172):
         ParameterSpace(ac, [])
 
 
+def test_dihedral_is_a_fitted_angle_turning_both_halves_in_mirror_image(c172):
+    ac, r = c172
+    names = coefficient_names(ac)
+    assert "wing[0].right.dihedral" in names and "wing[3].left.dihedral" in names
+    assert not any(n.startswith(("fin", "fuselage")) and n.endswith(".dihedral")
+                   for n in names)  # on the centreline: none
+    sp = ParameterSpace(ac, ["wing*.dihedral"])
+    assert sp.transforms == ["offset"] and len(sp.members[0]) == 12
+    assert np.degrees(sp.nominal_values[0]) == pytest.approx(1.7, abs=1e-9)  # the config's
+    back = sp.apply(sp.initial())
+    np.testing.assert_allclose(back.surfaces.axes_b, ac.surfaces.axes_b, atol=1e-15)
+    theta = jnp.array([np.radians(3.0)])
+    moved = sp.apply(theta)
+    assert np.degrees(sp.values(theta)[0]) == pytest.approx(4.7, abs=1e-9)
+    R = np.asarray(moved.surfaces.axes_b)
+    np.testing.assert_allclose(np.einsum("nji,njk->nik", R, R), np.broadcast_to(
+        np.eye(3), R.shape), atol=1e-14)  # still rotations
+    seg = [i for i, n in enumerate(ac.surface_names) if n.startswith("wing[")]
+    right = [i for i in seg if ac.surface_names[i].endswith("right")]
+    left = [ac.surface_names.index(ac.surface_names[i].replace("right", "left")) for i in right]
+    mirror = np.diag([1.0, -1.0, 1.0])  # y -> -y: the two halves stay mirror images
+    for i, j in zip(right, left, strict=True):  # the normals ("up", -z) tilt inboard
+        np.testing.assert_allclose(R[j][:, 2], mirror @ R[i][:, 2], atol=1e-14)
+        assert R[i][1, 2] < 0 < R[j][1, 2]
+    others = [i for i in range(ac.n_surfaces) if i not in seg]
+    np.testing.assert_array_equal(R[others], np.asarray(ac.surfaces.axes_b)[others])
+
+    # the physics: more dihedral, more rolling moment against a sideslip from the right
+    # (L_v < 0); its derivative with respect to the angle agrees in both modes
+    @jax.jit
+    def roll_accel(t):  # dp/dt in a sideslip of 2 m/s
+        s = r.state
+        side = s.v_w + jnp.array([0.0, 2.0, 0.0])
+        st = fj.State.create(s.p_w, side, s.q_wb, s.omega_b, s.prop_omega, s.prop_pitch)
+        a = sp.apply(t)
+        return fj.state_derivative(a, a.mass_properties(), st, r.controls,
+                                   jnp.zeros(3)).omega_b[0]
+
+    assert roll_accel(theta) < roll_accel(jnp.zeros(1)) < 0
+    fwd = jax.jacfwd(roll_accel)(theta)
+    rev = jax.jacrev(roll_accel)(theta)
+    fd = (roll_accel(theta + 1e-6) - roll_accel(theta - 1e-6)) / 2e-6
+    assert np.all(np.isfinite(fwd)) and float(fwd[0]) < 0
+    np.testing.assert_allclose(fwd, rev, rtol=1e-10)
+    np.testing.assert_allclose(fwd, fd, rtol=1e-6)
+
+
 @pytest.fixture(scope="module")
 def stall_data(c172):
     ac, r = c172

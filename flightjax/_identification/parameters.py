@@ -2,7 +2,9 @@
 
 Every scalar coefficient has a name: ``<surface>.<field>[k]`` (``wing[2].left.c0``,
 ``htail[0].right.stall_peak[1]``), ``<propeller>.<field>`` (``prop.J0``),
-``<propeller>.engine.<field>``, ``<mass>.mass`` and ``<mass>.position[k]``. A pattern
+``<propeller>.engine.<field>``, ``<mass>.mass`` and ``<mass>.position[k]``; a surface off
+the centreline also has ``<surface>.dihedral`` (rad), the angle its normal is tilted
+inboard about the body x axis (docs/model.md, equation 3.17). A pattern
 selects names with ``*`` (any text) and ``?`` (one character); everything else, brackets
 included, is literal. A pattern without a component index (``wing*.stall_peak``) selects
 every component.
@@ -13,9 +15,10 @@ segment's ``c0`` times ``exp(theta_g)``"), which is what flight data can identif
 ``shared=False`` gives one parameter per selected coefficient. Positive coefficients are
 fitted in log space (they stay positive), control gains as scale factors too (so a shared
 factor keeps the left and right ailerons antisymmetric), signed offsets (``cz0``,
-positions) and the slipstream coefficients (``htail*.slipstream``, which start at 0;
-selecting one turns the term on, docs/model.md, section 3.10) additively, and ``eta_c``
-through a logit (it stays in (0, 1)).
+positions, dihedral angles) and the slipstream coefficients (``htail*.slipstream``, which
+start at 0; selecting one turns the term on, docs/model.md, section 3.10) additively, and
+``eta_c`` through a logit (it stays in (0, 1)). A shared dihedral offset turns the left and
+right panels of a wing by the same angle in mirror image (the aircraft stays symmetric).
 """
 
 from __future__ import annotations
@@ -88,6 +91,10 @@ def _entries(aircraft: Aircraft):
 
     if aircraft.surfaces is not None:
         add("", ("surfaces",), aircraft.surfaces, aircraft.surface_names, _SURFACE)
+        sides = _sides(aircraft.surfaces)
+        for i, name in enumerate(aircraft.surface_names):
+            if sides[i]:
+                out.append((f"{name}.dihedral", _AXES, (i,), "offset"))
     if aircraft.propellers is not None:
         add("", ("propellers",), aircraft.propellers, aircraft.propeller_names, _PROPELLER)
     if aircraft.engines is not None:
@@ -99,6 +106,36 @@ def _entries(aircraft: Aircraft):
         for k in range(3):
             out.append((f"{name}.position[{k}]", ("mass_positions_b",), (i, k), "offset"))
     return out
+
+
+#: The leaf that a surface's ``dihedral`` turns (equation 3.17).
+_AXES = ("surfaces", "axes_b")
+
+
+def _sides(surfaces) -> np.ndarray:
+    """``(n,)`` +1 for a surface right of the centreline, -1 left, 0 on it (no dihedral)."""
+    y = np.asarray(surfaces.position_b)[:, 1]
+    return np.where(np.abs(y) > 1e-9, np.sign(y), 0.0)
+
+
+def dihedral_angles(surfaces) -> jax.Array:
+    """``(n,)`` rad: each surface's dihedral, the tilt of its normal (the axes' z column)
+    inboard about the body x axis, ``atan2(-side n_y, -n_z)`` (docs/model.md, equation
+    3.17); 0 for a surface on the centreline."""
+    side = _sides(surfaces)
+    n = surfaces.axes_b[..., :, 2]
+    return jnp.where(side != 0, jnp.arctan2(-side * n[:, 1], -n[:, 2]), 0.0)
+
+
+def turn_dihedral(surfaces_axes_b, side, angle):
+    """Axes ``(n, 3, 3)`` turned about the body x axis so that each surface's dihedral grows
+    by `angle` ``(n,)`` rad: ``R_x(-side angle) R_s`` (equation 3.17)."""
+    phi = -jnp.asarray(side) * angle
+    c, s = jnp.cos(phi), jnp.sin(phi)
+    one, zero = jnp.ones_like(c), jnp.zeros_like(c)
+    rx = jnp.stack([jnp.stack([one, zero, zero], -1), jnp.stack([zero, c, -s], -1),
+                    jnp.stack([zero, s, c], -1)], -2)
+    return jnp.einsum("nij,njk->nik", rx, surfaces_axes_b)
 
 
 def coefficient_names(aircraft: Aircraft) -> list[str]:
@@ -188,6 +225,10 @@ class ParameterSpace:
         ac = self.aircraft
         for path, m in self._maps.items():
             nominal = _get(self.aircraft, path)
+            if path == _AXES:  # dihedral: one angle per surface turns its axes
+                ac = _set(ac, path, turn_dihedral(nominal, _sides(self.aircraft.surfaces),
+                                                  theta_ext[m[:, 0, 0]]))
+                continue
             t = theta_ext[m]
             k = kind[m]
             logit_nom = jnp.log(nominal) - jnp.log1p(-jnp.minimum(nominal, 1 - 1e-12))
@@ -204,8 +245,7 @@ class ParameterSpace:
         lookup = {e[0]: (e[1], e[2]) for e in _entries(self.aircraft)}
         out = []
         for m in self.members:
-            nonzero = [n for n in m if float(np.asarray(
-                _get(self.aircraft, lookup[n][0]))[lookup[n][1]]) != 0.0]
+            nonzero = [n for n in m if _value(self.aircraft, *lookup[n]) != 0.0]
             out.append(nonzero[0] if nonzero else m[0])
         return out
 
@@ -220,8 +260,7 @@ class ParameterSpace:
         :meth:`representatives`)."""
         ac = self.apply(theta)
         lookup = {e[0]: (e[1], e[2]) for e in _entries(self.aircraft)}
-        return np.array([float(np.asarray(_get(ac, lookup[n][0]))[lookup[n][1]])
-                         for n in self.representatives()])
+        return np.array([_value(ac, *lookup[n]) for n in self.representatives()])
 
     def value_jacobian(self, theta) -> np.ndarray:
         """d(value)/d(theta) of each parameter's representative value (diagonal), (p,)."""
@@ -271,6 +310,13 @@ class ParameterSpace:
         """Project `theta` into the parameters' bounds (on the values)."""
         lo, hi = self.theta_bounds()
         return jnp.clip(theta, lo, hi)
+
+
+def _value(ac: Aircraft, path, idx) -> float:
+    """The value of one named coefficient of `ac` (a dihedral angle for the axes)."""
+    if path == _AXES:
+        return float(dihedral_angles(ac.surfaces)[idx])
+    return float(np.asarray(_get(ac, path))[idx])
 
 
 def _set(ac: Aircraft, path, value) -> Aircraft:
