@@ -237,6 +237,10 @@ def test_trim_point_climbing():
     climb = fjs.trim_point("c172p", 55.0, 1000.0, climb_angle_deg=2.0)
     # wings level, no sideslip: theta - alpha is the flight-path angle
     assert climb["theta_rad"] - climb["alpha_rad"] == pytest.approx(math.radians(2.0), abs=1e-4)
-    assert climb["throttle"] > level["throttle"] + 0.02  # more power to climb
+    assert climb["throttle"] > level["throttle"] + 0.02  # more throttle to climb:
+    # the power rises by about the weight's rate of climb, W V sin(2 deg) (the propeller's
+    # efficiency near 0.8 and the drag's change with alpha between them)
+    extra = climb["mass_kg"] * 9.8 * 55.0 * math.sin(math.radians(2.0))
+    assert 0.9 * extra < climb["power_w"] - level["power_w"] < 1.6 * extra
     with pytest.raises(fj.InputError, match="climb_angle_deg: must be a number between"):
         fjs.trim_point("c172p", 55.0, 1000.0, climb_angle_deg=95.0)
