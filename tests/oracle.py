@@ -206,7 +206,8 @@ def surface_loads(
 ) -> tuple[jax.Array, jax.Array]:
     """Total aerodynamic force and torque about the CG of an aircraft's stacked surfaces.
 
-    Each surface sees ``v = v_air_cg_b - omega_b x (p_s - cg_b)``; the torque is
+    Each surface sees ``v = v_air_cg_b - k omega_b x (p_s - cg_b)`` (``k`` its rate factor
+    where the term is on, else 1); the torque is
     ``sum (p_s - cg_b) x F_b``. One ``jax.vmap`` over the stack, no Python loop.
 
     **Arguments:**
@@ -233,7 +234,8 @@ def surface_loads(
 
     def one(surface, wash):
         r_b = surface.position_b - cg_b
-        v_b = v_air_cg_b - jnp.cross(omega_b, r_b) + wash
+        k = surface.rate_factor if surface.rate_term else 1.0  # the rate factor (3.18)
+        v_b = v_air_cg_b - k * jnp.cross(omega_b, r_b) + wash
         F_b = surface_force(surface, v_b, density, control_inputs)
         return F_b, jnp.cross(r_b, F_b)
 

@@ -215,6 +215,71 @@ def test_the_slipstream_kernel_equals_the_oracle_in_value_and_both_modes():
         np.testing.assert_allclose(a, b, rtol=RTOL, atol=RTOL * float(np.max(np.abs(b))))
 
 
+def _rated(ac):
+    """`ac` with the rate factor (docs/model.md, section 3.12) on: 1.6 on the tail, 0.6 on
+    the wing, 1 elsewhere."""
+    from flightjax._physics.surface import with_rate_term
+
+    k = jnp.asarray([1.6 if n.startswith(("htail", "fin")) else 0.6 if n.startswith("wing")
+                     else 1.0 for n in ac.surface_names])
+    ac = eqx.tree_at(lambda a: a.surfaces, ac, with_rate_term(ac.surfaces))
+    return eqx.tree_at(lambda a: a.surfaces.rate_factor, ac, k)
+
+
+def test_the_rate_factor_kernel_equals_the_oracle_in_value_and_both_modes():
+    """The C172-like with rate factors (and the slipstream: both columns of the surface
+    matrix at once): values, the tangent along the state and every coefficient (the rate
+    factors included), and the gradient with respect to the rate factors and the state."""
+    rng = np.random.default_rng(15)
+    ac = _rated(_washed(_with_governor(_config("c172"))))
+    B = 24
+    states = _states(ac, B, rng)
+    c = jax.tree.map(lambda x: x[:, 0], _controls(B, rng))
+    wind = jnp.asarray(rng.normal(size=(B, 3)) * 5.0)
+    kern = jax.jit(jax.vmap(_kernel_one, in_axes=(None, 0, 0, 0)))
+    orac = jax.jit(jax.vmap(_oracle_one, in_axes=(None, 0, 0, 0)))
+    d_k, d_o = kern(ac, states, c, wind), orac(ac, states, c, wind)
+    _assert_close(d_k, d_o, what="rate factor")
+    unrated = _washed(_with_governor(_config("c172")))
+    assert not np.allclose(d_o.omega_b, orac(unrated, states, c, wind).omega_b)
+
+    ds = jax.tree.map(lambda x: jnp.asarray(rng.normal(size=x.shape)), states)
+    dac = eqx.tree_at(lambda a: a.surfaces.rate_factor, _direction(ac, rng),
+                      jnp.asarray(rng.normal(size=ac.n_surfaces)))
+    _assert_close(*(_tangents(f, ac, dac, states, c, wind, ds) for f in (_kernel_one,
+                                                                        _oracle_one)),
+                  what="rate factor jvp")
+    proj = jax.tree.map(lambda x: jnp.asarray(rng.normal(size=x.shape)), states)
+    ((gk_k, _), gk_s), ((go_k, _), go_s) = (
+        _cotangents(f, ac, states, c, wind, proj,
+                    lambda g: (g.surfaces.rate_factor, g.surfaces.c0))
+        for f in (_kernel_one, _oracle_one))
+    _assert_close(gk_s, go_s, what="rate factor vjp state")
+    assert np.all(np.isfinite(gk_k)) and np.max(np.abs(go_k)) > 0
+    np.testing.assert_allclose(gk_k, go_k, rtol=RTOL, atol=RTOL * float(np.max(np.abs(go_k))))
+
+
+@pytest.mark.parametrize("fleet", [False, True])
+def test_the_batched_rate_factor_kernel_equals_the_oracle(fleet):
+    """The batch layout with rate factors: shared (the matrix-product path) and per
+    aircraft (the elementwise path), against the oracle."""
+    rng = np.random.default_rng(16)
+    ac = _rated(_with_governor(_config("c172")))
+    B = 16
+    acs = ac
+    if fleet:
+        acs = jax.vmap(lambda k: eqx.tree_at(lambda a: a.surfaces.rate_factor, ac,
+                                             ac.surfaces.rate_factor * k))(
+            jnp.asarray(rng.uniform(0.5, 1.5, (B, 1))))
+    states = _states(ac, B, rng)
+    shared_c = fj.Controls(throttle=0.6, elevator=-0.2, aileron=0.1, rudder=0.05, flaps=0.3)
+    ci = jax.tree.map(lambda x: jnp.broadcast_to(x, (B,)), shared_c)
+    wind = jnp.asarray(rng.normal(size=(B, 3)) * 5.0)
+    ref = jax.vmap(_oracle_one, in_axes=(0 if fleet else None, 0, 0, 0))
+    _assert_close(jax.jit(lambda a, s: _batched(a, s, shared_c, wind, fleet))(acs, states),
+                  jax.jit(ref)(acs, states, ci, wind), what="rate factor batch")
+
+
 @pytest.mark.parametrize("fleet", [False, True])
 def test_the_batched_slipstream_kernel_equals_the_oracle(fleet):
     """The batch layout with the slipstream (shared aircraft: the matrix-product path with

@@ -17,7 +17,8 @@ fitted in log space (they stay positive), control gains as scale factors too (so
 factor keeps the left and right ailerons antisymmetric), signed offsets (``cz0``,
 positions, dihedral angles) and the slipstream coefficients (``htail*.slipstream``, which
 start at 0; selecting one turns the term on, docs/model.md, section 3.10) additively, and
-``eta_c`` through a logit (it stays in (0, 1)). A shared dihedral offset turns the left and
+``eta_c`` through a logit (it stays in (0, 1)); the rate factors (``htail*.rate_factor``,
+docs/model.md, section 3.12) as scale factors from 1, selecting one turns their term on. A shared dihedral offset turns the left and
 right panels of a wing by the same angle in mirror image (the aircraft stays symmetric).
 """
 
@@ -39,7 +40,7 @@ __all__ = ["Param", "ParameterSpace", "coefficient_names"]
 # field -> transform; fields not listed cannot be fitted
 _SURFACE = {"c0": "log", "cz": "log", "cz0": "offset", "stall_alpha": "log",
             "stall_width": "log", "stall_peak": "log", "control_gain": "log",
-            "position_b": "offset", "slipstream": "offset"}
+            "position_b": "offset", "slipstream": "offset", "rate_factor": "log"}
 _PROPELLER = {"J0": "log", "F0": "log", "eta_c": "logit", "radius": "log",
               "inertia": "log", "governor_gain": "log"}
 _ENGINE = {"power_sl": "log", "omega_stall": "log", "idle_fraction": "offset",
@@ -202,6 +203,13 @@ class ParameterSpace:
             from .._physics.surface import with_slipstream_term
 
             aircraft = _set(aircraft, ("surfaces",), with_slipstream_term(aircraft.surfaces))
+            self.aircraft = aircraft
+        # the same for the rate factor (section 3.12): at factors of 1 nothing changes
+        if (aircraft.surfaces is not None and not aircraft.surfaces.rate_term
+                and any(entries[j][1] == ("surfaces", "rate_factor") for j in assign)):
+            from .._physics.surface import with_rate_term
+
+            aircraft = _set(aircraft, ("surfaces",), with_rate_term(aircraft.surfaces))
             self.aircraft = aircraft
         # per leaf: the parameter index of each element (-1: not fitted)
         self._maps = {}

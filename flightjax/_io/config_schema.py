@@ -167,6 +167,11 @@ SCHEMA: dict[str, list[Field]] = {
           "propeller axis (docs/model.md, section 3.10; a flightjax extension, not in "
           "YASim). Absent: no slipstream (YASim's model); given, even as 0, the term is "
           "evaluated and can be fitted.", "nonnegative"),
+        F("rate_factor", "float", OMIT, "",
+          "Rate factor of every segment: the scale of the air velocity the aircraft's "
+          "rotation induces at the panels (docs/model.md, section 3.12; a flightjax "
+          "extension, not in YASim). Absent: 1 and not evaluated (YASim's model); given, "
+          "even as 1, the term is evaluated and can be fitted.", "nonnegative"),
         F("control", "tables", [], doc="Control surfaces over a span fraction."),
     ],
     "wing.control": [
@@ -213,6 +218,10 @@ SCHEMA: dict[str, list[Field]] = {
           "Propeller slipstream coefficient (see wing; docs/model.md, section 3.10). "
           "Absent: none; given, even as 0, the term is evaluated (for every surface of the "
           "aircraft).", "nonnegative"),
+        F("rate_factor", "float", OMIT, "",
+          "Rate factor (see wing; docs/model.md, section 3.12). Absent: 1, not evaluated; "
+          "given, even as 1, the term is evaluated (for every surface of the aircraft).",
+          "nonnegative"),
         *[F(f"{part}_output", "route", OMIT, "",
             f"[output, side] of [control_map] driving the {part} (side 0: the output's "
             "left value, 1: its right); default [-1, 0]: not driven.")

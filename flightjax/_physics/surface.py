@@ -65,8 +65,8 @@ YASIM_TERMS = {"cx": 1.0, "cy": 1.0, "shear": 0.0, "shear_tilt": 1.0, "induced":
 
 
 def _with_flags(surface, **flags):
-    """`surface` with static flags set (`extended`, `slipstream_term`; its leaves
-    unchanged)."""
+    """`surface` with static flags set (`extended`, `slipstream_term`, `rate_term`; its
+    leaves unchanged)."""
     leaves, treedef = jax.tree.flatten(surface)
     template = object.__new__(type(surface))
     for f in dataclasses.fields(surface):
@@ -74,6 +74,13 @@ def _with_flags(surface, **flags):
     for name, value in flags.items():
         object.__setattr__(template, name, bool(value))
     return jax.tree.unflatten(jax.tree.structure(template), leaves)
+
+
+def with_rate_term(surface, on: bool = True):
+    """`surface` (one, a stack or a batch) with the rate factor evaluated (`on`) or not, its
+    leaves unchanged (docs/model.md, section 3.12): at factors of 1 the dynamics are
+    unchanged, and a fit or a gradient can move them."""
+    return _with_flags(surface, rate_term=on)
 
 
 def with_slipstream_term(surface, on: bool = True):
@@ -158,6 +165,16 @@ class Surface(eqx.Module):
       when `slipstream` is given, even as 0, so that a fit can move it from 0; otherwise
       the term costs nothing).
 
+    flightjax's rate factor (docs/model.md, section 3.12; not in YASim):
+
+    - `rate_factor`: () [1] scale of the air velocity the surface's rotation about the CG
+      induces, ``-k omega x (p_s - c)`` in (3.1) (equation 3.18): 1 is YASim's model; above
+      1 on a tail stands for the lag of the wing's downwash (the angle-of-attack-rate
+      damping), below 1 on a wing for the lower lift slope of a rolling wing's
+      antisymmetric loading. The torque's lever arm is not scaled.
+    - `rate_term`: static bool: whether the kernel evaluates it (True when `rate_factor` is
+      given, even as 1).
+
     Which control drives a surface's flap, slat, spoiler or incidence is the aircraft's
     :class:`~flightjax._physics.control_map.ControlMap` (docs/model.md, section 3.9).
     """
@@ -188,8 +205,10 @@ class Surface(eqx.Module):
     transonic: jax.Array
     mcrit: jax.Array
     slipstream: jax.Array
+    rate_factor: jax.Array
     extended: bool = eqx.field(static=True, default=False)
     slipstream_term: bool = eqx.field(static=True, default=False)
+    rate_term: bool = eqx.field(static=True, default=False)
 
     def __init__(
         self,
@@ -208,6 +227,8 @@ class Surface(eqx.Module):
         extended: bool | None = None,
         slipstream=None,
         slipstream_term: bool | None = None,
+        rate_factor=None,
+        rate_term: bool | None = None,
         **yasim_terms,
     ):
         """Validate and convert concrete inputs; see the class docstring for the fields.
@@ -224,6 +245,9 @@ class Surface(eqx.Module):
         - `slipstream`: the slipstream coefficient (docs/model.md, section 3.10), >= 0;
           None: 0 without the term.
         - `slipstream_term`: None: True if `slipstream` is given (0 included); else as
+          given.
+        - `rate_factor`: the rate factor (docs/model.md, section 3.12), >= 0; None: 1
+          without the term. `rate_term`: None: True if `rate_factor` is given; else as
           given.
         - `**yasim_terms`: YASim's terms (``cx``, ``shear``, ``flap_lift``, ...: see the
           class docstring); an unknown name is an error.
@@ -269,6 +293,10 @@ class Surface(eqx.Module):
         self.slipstream_term = (slipstream is not None if slipstream_term is None
                                 else bool(slipstream_term))
         val.require_nonnegative(f"{name}.slipstream", self.slipstream)
+        self.rate_factor = _arr(f"{name}.rate_factor",
+                                1.0 if rate_factor is None else rate_factor, ())
+        self.rate_term = rate_factor is not None if rate_term is None else bool(rate_term)
+        val.require_nonnegative(f"{name}.rate_factor", self.rate_factor)
         val.require_orthonormal(f"{name}.axes_b", self.axes_b)
         val.require_nonnegative(f"{name}.c0", self.c0)
         val.require_nonnegative(f"{name}.cz", self.cz)
@@ -380,11 +408,10 @@ class Surface(eqx.Module):
         shapes = {s.batch_shape for s in surfaces}
         if len(shapes) != 1:
             raise val.InputError(f"Surface.stack: surfaces have different batch shapes {shapes}")
-        extended = any(s.extended for s in surfaces)
-        term = any(s.slipstream_term for s in surfaces)
-        surfaces = [s if (s.extended, s.slipstream_term) == (extended, term)
-                    else _with_flags(s, extended=extended, slipstream_term=term)
-                    for s in surfaces]
+        flags = {f: any(getattr(s, f) for s in surfaces)
+                 for f in ("extended", "slipstream_term", "rate_term")}
+        surfaces = [s if all(getattr(s, f) == v for f, v in flags.items())
+                    else _with_flags(s, **flags) for s in surfaces]
         return jax.tree.map(lambda *xs: jnp.stack(xs), *surfaces)
 
     @property
@@ -430,6 +457,7 @@ class SurfaceCoefficients(NamedTuple):
     - `yasim`: None (every surface at the note's law), or a dict of YASim's terms
       (:data:`YASIM_TERMS`), each ``(*E, *L')``, plus ``"alpha0"``, ``"width0"``, the
       unshifted forward stall angle and width (the flap fade's), and ``"inv_w0"``.
+    - `rate`: None (no rate term), or ``(*E, *L')`` each surface's rate factor (3.18).
     - `wash`: None (no slipstream term), or ``(weights, direction)``: ``weights``
       ``(n_p, *E, *L')`` the share of propeller ``p``'s far-wake increase each surface
       gains (its `slipstream` coefficient on its nearest propeller, equation 3.16) and
@@ -448,14 +476,16 @@ class SurfaceCoefficients(NamedTuple):
     boost: jax.Array
     yasim: dict | None = None
     wash: tuple | None = None
+    rate: jax.Array | None = None
 
 
 class SurfaceFrames(NamedTuple):
     """Deflected surface frames of one step (:func:`surface_frames`): for each surface
     axis ``j`` (chord, span, up) its body components `e` ``(3, 3, *E, *L)`` (``e[j][i]``)
     and its moment arm ``m_j = r x e_j`` `m` ``(3, 3, *E, *L)``. The surface air velocity
-    is then ``u_j = e_j . v_air - m_j . omega`` and the loads ``F_b = sum_j e_j F_j``,
-    ``tau_b = sum_j m_j F_j`` (docs/model.md, equations 3.1 and 3.6)."""
+    is then ``u_j = e_j . v_air - k m_j . omega`` (``k`` the rate factor, 1 without the
+    term, equation 3.18) and the loads ``F_b = sum_j e_j F_j``, ``tau_b = sum_j m_j F_j``
+    (docs/model.md, equations 3.1 and 3.6)."""
 
     e: jax.Array
     m: jax.Array
@@ -531,7 +561,8 @@ def prepare_surfaces(surfaces: Surface, cg_b, n_lanes: int = 0, batched: bool = 
         r_b=k(surfaces.position_b, 1) - cg, axes=k(surfaces.axes_b, 2, reverse=True),
         gain=k(surfaces.control_gain, 1), half_c0=0.5 * k(surfaces.c0), cz=k(surfaces.cz),
         cz0=k(surfaces.cz0), inv_w=inv_w, t0=sa * inv_w,
-        boost=where(stall, c_s / (2 * a_p_safe), 1.0), yasim=yasim, wash=wash)
+        boost=where(stall, c_s / (2 * a_p_safe), 1.0), yasim=yasim, wash=wash,
+        rate=k(surfaces.rate_factor) if surfaces.rate_term else None)
 
 
 def surface_frames(s: SurfaceCoefficients, inputs=None) -> SurfaceFrames:
@@ -733,13 +764,18 @@ def surface_air_loads(s: SurfaceCoefficients, fr: SurfaceFrames, v_air, omega, r
     lanes = jnp.shape(v_air[0])
     K = _surface_matrix(fr)
     washed = s.wash is not None and wash is not None
+    rate = s.rate
+    if K is not None and rate is not None and not _shared(rate, 1):
+        K = None  # per-lane rate factors: the elementwise form
     W = _wash_matrix(fr, s.wash) if washed and K is not None else None
     if K is not None and (W is not None or not washed):
         rows = [v_air[0], v_air[1], v_air[2], -omega[0], -omega[1], -omega[2]]
         Kw = K
+        if rate is not None:  # the rate factor scales the rotation's columns (3.18)
+            Kw = jnp.concatenate([K[:, :3], K[:, 3:] * rate.reshape(rate.shape[:1])], axis=1)
         if washed:  # the slipstream: more columns of K, the far-wake increases in w (3.15)
             rows += [wash[p] for p in range(wash.shape[0])]
-            Kw = jnp.concatenate([K, W], axis=1)
+            Kw = jnp.concatenate([Kw, W], axis=1)
         w = jnp.stack([jnp.broadcast_to(x, lanes) for x in rows])
         u = jnp.einsum("jks,k...->js...", Kw, w)                  # (3, n, *L)
     else:
@@ -749,9 +785,10 @@ def surface_air_loads(s: SurfaceCoefficients, fr: SurfaceFrames, v_air, omega, r
             d = [total(jnp.stack([weights[p] * (wash[p] * direction[i][p])[None]
                                   for p in range(wash.shape[0])]))
                  for i in range(3)]
+        k_rate = 1.0 if rate is None else rate
         u = keep(jnp.stack([
             e[j][0] * v_air[0] + e[j][1] * v_air[1] + e[j][2] * v_air[2]
-            - (m[j][0] * omega[0] + m[j][1] * omega[1] + m[j][2] * omega[2])
+            - k_rate * (m[j][0] * omega[0] + m[j][1] * omega[1] + m[j][2] * omega[2])
             + ((e[j][0] * d[0] + e[j][1] * d[1] + e[j][2] * d[2]) if washed else 0.0)
             for j in range(3)]), one)
     F, moment = surface_force_s(s, u, rho, act, speed_of_sound)

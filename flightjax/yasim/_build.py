@@ -327,9 +327,11 @@ def _surface_stack(fields: dict) -> Surface:
     concrete = all(is_concrete(x) for x in jax.tree.leaves(fields))
     template = Surface(np.zeros(3), np.eye(3), c0=1.0, flap_lift=0.1)  # extended = True
     names = [f.name for f in dataclasses.fields(Surface)
-             if f.name not in ("extended", "slipstream_term")]
-    # flightjax's slipstream (docs/model.md, section 3.10) is not YASim's: 0, not evaluated
-    fields = {"slipstream": jnp.zeros_like(jnp.asarray(fields["c0"])), **fields}
+             if f.name not in ("extended", "slipstream_term", "rate_term")]
+    # flightjax's slipstream and rate factor (docs/model.md, sections 3.10 and 3.12) are
+    # not YASim's: 0 and 1, not evaluated
+    fields = {"slipstream": jnp.zeros_like(jnp.asarray(fields["c0"])),
+              "rate_factor": jnp.ones_like(jnp.asarray(fields["c0"])), **fields}
     leaves = [jnp.asarray(fields[n]) for n in names]
     stack = jax.tree.unflatten(jax.tree.structure(template), leaves)
     if concrete:
