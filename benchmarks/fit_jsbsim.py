@@ -28,8 +28,10 @@ within half of that.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import datetime
 import pathlib
+import re
 import sys
 import time
 import warnings
@@ -74,18 +76,34 @@ HELD_OUT = [(40.0, 1500.0, "held C", HELD_C), (47.0, 300.0, "held D", HELD_D),
 #: The tail's and the fin's propeller slipstream coefficients (docs/model.md, section 3.10,
 #: a flightjax extension; JSBSim's c172p scales its elevator and rudder moments with the
 #: slipstream's dynamic pressure) are fitted with the pitch and the lateral group, from 0
-#: (the config has none: YASim's model) within SLIPSTREAM_BOUNDS.
+#: (the config has none: YASim's model) within SLIPSTREAM_BOUNDS; the rate factors
+#: (section 3.12) from 1 and the wing's effective dihedral (section 3.11) from the config's
+#: 1.7 deg, within RATE_FACTOR_BOUNDS and DIHEDRAL_BOUNDS.
 GROUPS = [
     ("lift, drag and thrust", ["wing*.c0", "wing*.cz", "wing*.cz0", "fuselage.c0",
                                "landing_gear.c0", "prop.J0", "prop.F0",
                                "prop.engine.power_sl"]),
-    ("pitch: tail, elevator and the tail's slipstream",
-     ["htail*.cz", "htail*.cz0", "htail*.control_gain[0]", "htail*.slipstream"]),
+    ("pitch: tail, elevator, the tail's slipstream and rate factor",
+     ["htail*.cz", "htail*.cz0", "htail*.control_gain[0]", "htail*.slipstream",
+      "htail*.rate_factor"]),
     ("lateral-directional: fin, aileron, rudder and the fin's slipstream",
      ["fin*.cz", "fin*.cz0", "wing*.control_gain[1]", "fin*.control_gain[2]",
       "fin*.slipstream"]),
+    ("roll: the wing's effective dihedral and rate factor",
+     ["wing*.dihedral", "wing*.rate_factor"]),
 ]
 SLIPSTREAM_BOUNDS = (0.0, 1.5)
+#: The wing's effective dihedral (docs/model.md, section 3.11), rad: from flat to 11.5 deg.
+#: YASim's wing rolls against a sideslip through its dihedral only; the config's 1.7 deg
+#: gives half of JSBSim's c172p's rolling moment due to sideslip
+#: (docs/jsbsim-derivatives.md), which includes the high wing's interference with the
+#: fuselage.
+DIHEDRAL_BOUNDS = (0.0, 0.2)
+#: The rate factors (docs/model.md, section 3.12), from 1 (YASim's model): the tail's
+#: stands for the downwash's lag (``1 + d epsilon / d alpha``, at most 2), the wing's for a
+#: rolling wing's lower lift slope (below strip theory's 1). JSBSim's c172p has about
+#: twice the config's pitch damping and half its roll damping (docs/jsbsim-derivatives.md).
+RATE_FACTOR_BOUNDS = {"htail": (1.0, 2.0), "wing": (0.3, 1.0)}
 #: The held-out errors and the fitted model's pitch-moment residuals at JSBSim's trim
 #: without the slipstream: this script (``--no-slipstream``, the same fits without the
 #: two slipstream coefficients) at commit 586ce28, docs/fit-jsbsim.md of 2026-12-17.
@@ -100,6 +118,11 @@ WITHOUT_SLIPSTREAM = {
     "elevator": (-0.00872, -0.115, -0.215, None, 0.075, -0.097, -0.17, None),
 }
 BOUND_FACTOR = 5.0
+#: ``--yasim-engine``: YASim's piston engine at the c172p's rated speed (its Lycoming
+#: O-320's 2700 rpm), and the bounds of its fitted closed-throttle manifold-pressure
+#: fraction; below 0 the torque vanishes at a throttle above closed, as JSBSim's engine
+#: does (its friction and pumping losses, docs/jsbsim-derivatives.md).
+YASIM_ENGINE_RPM, MIN_THROTTLE_BOUNDS = 2700.0, (-0.9, 0.9)
 #: Iterations per fit (and per refit after holding a parameter at its prior) and the
 #: relative tolerance of the convergence test (the loss's and the step's stall).
 STEPS, TOL = 60, 1e-5
@@ -119,20 +142,38 @@ def errors(aircraft, flights):
     return per, pooled
 
 
-def bounded(config, patterns):
-    """:class:`fj.Param` of each pattern, bounded (positive coefficients) from the config."""
+def bounded(config, patterns, extra=None):
+    """:class:`fj.Param` of each pattern, bounded (positive coefficients) from the config;
+    `extra`: ``{pattern: (lo, hi)}``, explicit bounds."""
     out = []
     for p in patterns:
-        if p.endswith(".slipstream"):
+        if extra and p in extra:
+            out.append(fj.Param(p, bounds=extra[p]))
+        elif p.endswith(".slipstream"):
             out.append(fj.Param(p, bounds=SLIPSTREAM_BOUNDS))
-            continue
-        space = fj.ParameterSpace(config, [p])
-        if space.transforms[0] == "log":  # (a negative control gain: bounds negative)
-            v = float(space.values(np.zeros(1))[0])
-            out.append(fj.Param(p, bounds=tuple(sorted((v / BOUND_FACTOR, v * BOUND_FACTOR)))))
+        elif p.endswith(".dihedral"):
+            out.append(fj.Param(p, bounds=DIHEDRAL_BOUNDS))
+        elif p.endswith(".rate_factor") and p.split("*")[0] in RATE_FACTOR_BOUNDS:
+            out.append(fj.Param(p, bounds=RATE_FACTOR_BOUNDS[p.split("*")[0]]))
         else:
-            out.append(fj.Param(p))
+            out.append(_bounded_from_config(config, p))
     return out
+
+
+def _bounded_from_config(config, p):
+    space = fj.ParameterSpace(config, [p])
+    if space.transforms[0] == "log":  # (a negative control gain: bounds negative)
+        v = float(space.values(np.zeros(1))[0])
+        return fj.Param(p, bounds=tuple(sorted((v / BOUND_FACTOR, v * BOUND_FACTOR))))
+    return fj.Param(p)
+
+
+def yasim_engine(aircraft):
+    """`aircraft` with its piston engine replaced by YASim's (:class:`fj.YasimPistonEngine`)
+    of the same sea-level power at :data:`YASIM_ENGINE_RPM`."""
+    return aircraft.replace(engines=fj.YasimPistonEngine.stack([
+        fj.YasimPistonEngine(float(p), YASIM_ENGINE_RPM * np.pi / 30)
+        for p in np.atleast_1d(aircraft.engines.power_sl)]))
 
 
 def trims(aircraft, conditions, flights):
@@ -224,18 +265,58 @@ def main() -> int:
     ap.add_argument("--segment", type=float, default=SEGMENT,
                     help=f"multiple-shooting segment length, s (default {SEGMENT:g}; another "
                     "value writes out/fit-jsbsim-segment<S>.md, not the docs)")
+    ap.add_argument("--jsbsim-mass", action="store_true",
+                    help="start from the config with JSBSim's c172p mass and inertia "
+                    "(Aircraft.with_mass_properties)")
+    ap.add_argument("--yasim-engine", action="store_true",
+                    help="replace the config's engine by YASim's piston engine (constant "
+                    "torque at a throttle setting, equations 4.16-4.17) at the same power "
+                    f"and {YASIM_ENGINE_RPM:g} rpm, and fit its min_throttle within "
+                    f"{MIN_THROTTLE_BOUNDS}")
+    ap.add_argument("--extra", action="append", default=[], metavar="PATTERN=LO:HI[@G]",
+                    help="also fit PATTERN, bounded to [LO, HI], with parameter group G "
+                    f"(1..{len(GROUPS)}; default 1); repeatable")
     ap.add_argument("--no-slipstream", action="store_true",
                     help="leave out the slipstream coefficients (the fits before the "
                     "extension; writes out/fit-jsbsim-no-slipstream.md, not the docs)")
     args = ap.parse_args()
-    groups = GROUPS[:2] if args.quick else GROUPS
+    groups = list(GROUPS[:2] if args.quick else GROUPS)
     if args.no_slipstream:
         groups = [(name, [p for p in pats if not p.endswith(".slipstream")])
                   for name, pats in groups]
     steps = 10 if args.quick else STEPS
     segment = args.segment
-    official = not args.quick and segment == SEGMENT and not args.no_slipstream
+    extra, extra_group = {}, {}
+    for e in args.extra:
+        try:
+            pattern, rest = e.split("=")
+            bounds, _, g = rest.partition("@")
+            lo, hi = (float(b) for b in bounds.split(":"))
+            extra[pattern], extra_group[pattern] = (lo, hi), int(g or 1) - 1
+            if not 0 <= extra_group[pattern] < len(GROUPS):
+                raise ValueError
+        except ValueError:
+            ap.error(f"--extra: expected PATTERN=LO:HI[@G] with G in 1..{len(GROUPS)}, "
+                     f"got {e!r}")
+    variant = [name for name, on in (("no-slipstream", args.no_slipstream),
+                                     ("jsbsim-mass", args.jsbsim_mass),
+                                     ("yasim-engine", args.yasim_engine)) if on]
+    variant += [f"{p}={lo:g}:{hi:g}@{extra_group[p] + 1}" for p, (lo, hi) in extra.items()]
+    official = not args.quick and segment == SEGMENT and not variant
     cfg = fj.load_aircraft(ROOT / "configs" / "c172.toml")
+    if args.jsbsim_mass:
+        wb = fj.jsbsim.trim_point("c172p", TRAIN[0][0], TRAIN[0][1])
+        cfg = dataclasses.replace(cfg, aircraft=cfg.aircraft.with_mass_properties(
+            wb["mass_kg"], wb["inertia_b_kgm2"]))
+    if args.yasim_engine:
+        cfg = dataclasses.replace(cfg, aircraft=yasim_engine(cfg.aircraft))
+        groups = [(name, [p.replace("engine.power_sl", "engine.power") for p in pats])
+                  for name, pats in groups]
+        extra = {"prop.engine.min_throttle": MIN_THROTTLE_BOUNDS, **extra}
+        extra_group["prop.engine.min_throttle"] = 0
+    for p, g in extra_group.items():
+        if g < len(groups):
+            groups[g] = (groups[g][0], groups[g][1] + [p])
     t0 = time.perf_counter()
     train, held = record(TRAIN, TRAIN_SECONDS), record(HELD_OUT, SECONDS)
     t_rec = time.perf_counter() - t0
@@ -248,7 +329,7 @@ def main() -> int:
         t1 = time.perf_counter()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", fj.IdentifiabilityWarning)
-            res = fj.fit(aircraft, train, bounded(cfg.aircraft, selected), dt=DT,
+            res = fj.fit(aircraft, train, bounded(cfg.aircraft, selected, extra), dt=DT,
                          segment_seconds=segment, steps=steps, tol=TOL,
                          callback=lambda i, loss, g: print(f"  {name}: iteration {i}: loss "
                                                            f"{loss:.5g}", file=sys.stderr))
@@ -261,16 +342,24 @@ def main() -> int:
         print(f"{name}: {res.message}; held out 20 s: {e_ho[0]}", file=sys.stderr)
     t_fit = time.perf_counter() - t0
     after = {"train": errors(aircraft, train), "held": errors(aircraft, held)}
-    if official:
-        fj.save_aircraft(aircraft, ROOT / "docs" / "c172-fitted-to-jsbsim.toml",
-                         name="c172-like fitted to JSBSim c172p (4 conditions)",
-                         cruise_speed=55.0, cruise_altitude=1000.0)
+    suffix = "-".join((["quick"] if args.quick else []) + variant
+                      + ([f"segment{segment:g}"] if segment != SEGMENT else []))
+    out = (ROOT / "docs" / "fit-jsbsim.md" if official
+           else ROOT / "out" / f"fit-jsbsim-{re.sub(r'[^A-Za-z0-9.@-]+', '_', suffix)}.md")
+    saved = (ROOT / "docs" / "c172-fitted-to-jsbsim.toml" if official
+             else out.with_suffix(".toml"))
+    saved.parent.mkdir(exist_ok=True)
+    fj.save_aircraft(aircraft, saved, name="c172-like fitted to JSBSim c172p (4 conditions)",
+                     cruise_speed=55.0, cruise_altitude=1000.0)
     doc = __doc__.strip().split("\n\n")
     lines = ["# Fitting the C172-like config to JSBSim c172p flights at several conditions", "",
              f"Measured {datetime.date.today().isoformat()} with "
              f"`python benchmarks/fit_jsbsim.py{' --quick' if args.quick else ''}"
              f"{f' --segment {segment:g}' if segment != SEGMENT else ''}"
-             f"{' --no-slipstream' if args.no_slipstream else ''}` (float64; "
+             f"{' --no-slipstream' if args.no_slipstream else ''}"
+             f"{' --jsbsim-mass' if args.jsbsim_mass else ''}"
+             f"{' --yasim-engine' if args.yasim_engine else ''}"
+             f"{''.join(f' --extra {e}' for e in args.extra)}` (float64; "
              f"recording {t_rec:.0f} s, fits {t_fit:.0f} s on 2 cores).", "",
              doc[2].replace("\n", " "), "", doc[3].replace("\n", " "), "",
              "## Held-out prediction error against the goal", ""]
@@ -335,19 +424,14 @@ def main() -> int:
                                     residual_rows, strict=True):
         cells = " | ".join(f"{x:.3g} / {y:.3g}" for x, y in zip(a, b, strict=True))
         lines.append(f"| {v:g} m/s, {h:g} m | {cells} |")
-    if not args.no_slipstream:  # (the stored figures are the full run's: --quick checks)
+    if official or args.quick:  # (the stored figures are the full run's: --quick checks)
         lines += before_after(after["held"], trim_rows, residual_rows, results[-1])
     res = results[-1]
     lines += ["", "## Fitted parameters (last stage)", "", "```", res.table(), "```", ""]
     if res.warnings:
         lines += ["Warnings:", ""] + [f"- {w}" for w in res.warnings] + [""]
-    if official:
-        lines += ["The fitted aircraft is saved as `docs/c172-fitted-to-jsbsim.toml`.", ""]
+    lines += [f"The fitted aircraft is saved as `{saved.relative_to(ROOT)}`.", ""]
     text = "\n".join(lines)
-    out = (ROOT / "docs" / "fit-jsbsim.md" if official else ROOT / "out" / (
-        "fit-jsbsim-quick.md" if args.quick else "fit-jsbsim-no-slipstream.md"
-        if args.no_slipstream else f"fit-jsbsim-segment{segment:g}.md"))
-    out.parent.mkdir(exist_ok=True)
     out.write_text(text)
     print(text)
     if official:
