@@ -106,16 +106,16 @@ DIHEDRAL_BOUNDS = (0.0, 0.2)
 RATE_FACTOR_BOUNDS = {"htail": (1.0, 2.0), "wing": (0.3, 1.0)}
 #: The held-out errors and the fitted model's pitch-moment residuals at JSBSim's trim
 #: without the slipstream: this script (``--no-slipstream``, the same fits without the
-#: two slipstream coefficients) at commit 586ce28, docs/fit-jsbsim.md of 2026-12-17.
-#: Pooled and worst held-out condition, 20 s and 5 s: airspeed m/s, altitude m, pitch
-#: deg, roll deg; dq/dt deg/s^2 and flightjax's trim elevator per condition (TRAIN +
+#: two slipstream coefficients) at commit 10e71c3, out/fit-jsbsim-no-slipstream.md of
+#: 2026-12-24. Pooled and worst held-out condition, 20 s and 5 s: airspeed m/s, altitude m,
+#: pitch deg, roll deg; dq/dt deg/s^2 and flightjax's trim elevator per condition (TRAIN +
 #: HELD_OUT; None: no trim).
 WITHOUT_SLIPSTREAM = {
-    "held 20 s": (2.93, 18.1, 2.23, 2.1), "worst 20 s": (4.85, 28.8, 2.61, 2.39),
-    "held 5 s": (1.04, 2.67, 1.33, 1.49), "worst 5 s": (1.42, 4.4, 2.05, 1.75),
-    "dq/dt": (1.77, 2.48, 2.64, 3.09, -0.258, 2.12, 2.39, 2.91),
-    "dr/dt": (-0.856, -0.405, 0.0139, 0.286, -1.01, -0.636, -0.229, 0.144),
-    "elevator": (-0.00872, -0.115, -0.215, None, 0.075, -0.097, -0.17, None),
+    "held 20 s": (2.78, 18.7, 2.23, 1.73), "worst 20 s": (4.65, 25.3, 2.53, 2.29),
+    "held 5 s": (0.959, 2.47, 1.18, 0.864), "worst 5 s": (1.28, 4.1, 1.57, 1.07),
+    "dq/dt": (-10.0, -10.9, -9.41, -9.43, -13.3, -9.43, -9.92, -10.5),
+    "dr/dt": (-0.699, -0.901, -1.16, -1.29, -0.609, -0.839, -1.01, -1.22),
+    "elevator": (-0.0154, -0.118, -0.215, None, 0.0671, -0.101, -0.172, None),
 }
 BOUND_FACTOR = 5.0
 #: ``--yasim-engine``: YASim's piston engine at the c172p's rated speed (its Lycoming
@@ -228,7 +228,7 @@ def before_after(held, trim_rows, residual_rows, res):
     lines = ["", "## Before/after the slipstream extension", "",
              "The same fits without the two slipstream coefficients (`python "
              "benchmarks/fit_jsbsim.py --no-slipstream`; the stored figures of commit "
-             "586ce28, 2026-12-17) and with them (this run; docs/model.md, section 3.10). "
+             "10e71c3, 2026-12-24) and with them (this run; docs/model.md, section 3.10). "
              "Fitted slipstream coefficients: "
              + (", ".join(f"`{n}` = {v:.3g}" for n, v in k.items()) or "none") + ".", "",
              "| held-out error | airspeed [m/s] | altitude [m] | pitch [deg] | roll [deg] |",
