@@ -18,8 +18,9 @@ factor keeps the left and right ailerons antisymmetric), signed offsets (``cz0``
 positions, dihedral angles) and the slipstream coefficients (``htail*.slipstream``, which
 start at 0; selecting one turns the term on, docs/model.md, section 3.10) additively, and
 ``eta_c`` through a logit (it stays in (0, 1)); the rate factors (``htail*.rate_factor``,
-docs/model.md, section 3.12) as scale factors from 1, selecting one turns their term on. A shared dihedral offset turns the left and
-right panels of a wing by the same angle in mirror image (the aircraft stays symmetric).
+docs/model.md, section 3.12) as scale factors from 1, selecting one turns their term on.
+A shared dihedral offset turns the left and right panels of a wing by the same angle in
+mirror image (the aircraft stays symmetric).
 """
 
 from __future__ import annotations

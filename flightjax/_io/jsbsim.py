@@ -155,9 +155,10 @@ def trim_point(aircraft: str = "c172p", airspeed_mps: float = 55.0, altitude_m: 
     **Returns:** ``{"alpha_rad", "theta_rad", "throttle", "elevator", "aileron", "rudder",
     "prop_omega_radps", "power_w", "gravity_mps2", "mass_kg", "inertia_b_kgm2"}``: controls
     normalised with flightjax's pilot signs (positive elevator = nose up), propeller speed
-    (rad/s) and shaft power (W) of engine 0, the effective gravity (specific force magnitude in the trim, m/s^2), and
-    JSBSim's weight and balance at the trim: total mass (kg) and the inertia tensor about
-    the CG, ``(3, 3)`` kg m^2 in body axes (see :func:`mass_properties`).
+    (rad/s) and shaft power (W) of engine 0, the effective gravity (specific force
+    magnitude in the trim, m/s^2), and JSBSim's weight and balance at the trim: total mass
+    (kg) and the inertia tensor about the CG, ``(3, 3)`` kg m^2 in body axes (FRD; the
+    off-diagonal entries are the tensor's, minus JSBSim's products of inertia).
 
     **Raises:** :class:`JSBSimTrimError` if the trim fails.
     """
