@@ -241,9 +241,9 @@ def findings(rows, models, coeff, ref_condition) -> list[str]:
         "pressure and the engine speed, less friction and pumping losses) | an engine law "
         "with torque rather than power set by the throttle and an offset for the losses: "
         "YASim's piston engine (constant torque, equation 4.17) with its closed-throttle "
-        "manifold pressure fitted below 0 fits the training flights far better and "
-        "predicts the held-out ones worse (`--yasim-engine`; docs/identification.md, "
-        "\"Variants\") |",
+        "manifold pressure fitted below 0 (outside its valid range: a diagnostic) fits "
+        "the training flights far better and predicts the held-out ones worse "
+        "(`--yasim-engine`; docs/identification.md, \"Variants\") |",
         f"| pitching moment per unit throttle `M_dt` | {r['M_dt']:.2f} | the slipstream "
         "extension (docs/model.md, section 3.10) washes the whole tail; its coefficient "
         "sits at its bound | JSBSim scales only the elevator's moment with the "
