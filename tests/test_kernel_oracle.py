@@ -181,12 +181,12 @@ def _washed(ac):
     return eqx.tree_at(lambda a: a.surfaces.slipstream, ac, k)
 
 
-def test_the_slipstream_kernel_equals_the_oracle_in_value_and_both_modes():
-    """The C172-like with a washed tail: values, the tangent along the state and every
-    coefficient the oracle has (the slipstream coefficients included), and the gradient
-    with respect to the slipstream coefficients and the state."""
-    rng = np.random.default_rng(13)
-    ac = _washed(_with_governor(_config("c172")))
+def _term_equals_oracle(ac, without, field, seed, what, other):
+    """A surface term of `ac` (its coefficient `surfaces.<field>`) against the oracle:
+    values (and that `without` the term they differ), the tangent along the state and
+    every coefficient (the term's included), and the gradient with respect to the term's
+    coefficients, `other`'s pick of the aircraft and the state."""
+    rng = np.random.default_rng(seed)
     B = 24
     states = _states(ac, B, rng)
     c = jax.tree.map(lambda x: x[:, 0], _controls(B, rng))
@@ -194,25 +194,33 @@ def test_the_slipstream_kernel_equals_the_oracle_in_value_and_both_modes():
     kern = jax.jit(jax.vmap(_kernel_one, in_axes=(None, 0, 0, 0)))
     orac = jax.jit(jax.vmap(_oracle_one, in_axes=(None, 0, 0, 0)))
     d_k, d_o = kern(ac, states, c, wind), orac(ac, states, c, wind)
-    _assert_close(d_k, d_o, what="slipstream")
-    plain = _with_governor(_config("c172"))
-    assert not np.allclose(d_o.omega_b, orac(plain, states, c, wind).omega_b)
+    _assert_close(d_k, d_o, what=what)
+    assert not np.allclose(d_o.omega_b, orac(without, states, c, wind).omega_b)
 
     ds = jax.tree.map(lambda x: jnp.asarray(rng.normal(size=x.shape)), states)
-    dac = eqx.tree_at(lambda a: a.surfaces.slipstream, _direction(ac, rng),
+    dac = eqx.tree_at(lambda a: getattr(a.surfaces, field), _direction(ac, rng),
                       jnp.asarray(rng.normal(size=ac.n_surfaces)))
     _assert_close(*(_tangents(f, ac, dac, states, c, wind, ds) for f in (_kernel_one,
                                                                         _oracle_one)),
-                  what="slipstream jvp")
+                  what=f"{what} jvp")
     proj = jax.tree.map(lambda x: jnp.asarray(rng.normal(size=x.shape)), states)
     ((gk_k, gk_r), gk_s), ((go_k, go_r), go_s) = (
         _cotangents(f, ac, states, c, wind, proj,
-                    lambda g: (g.surfaces.slipstream, g.propellers.radius))
+                    lambda g: (getattr(g.surfaces, field), other(g)))
         for f in (_kernel_one, _oracle_one))
-    _assert_close(gk_s, go_s, what="slipstream vjp state")
+    _assert_close(gk_s, go_s, what=f"{what} vjp state")
     for a, b in ((gk_k, go_k), (gk_r, go_r)):
         assert np.all(np.isfinite(a)) and np.max(np.abs(b)) > 0
         np.testing.assert_allclose(a, b, rtol=RTOL, atol=RTOL * float(np.max(np.abs(b))))
+
+
+def test_the_slipstream_kernel_equals_the_oracle_in_value_and_both_modes():
+    """The C172-like with a washed tail: values, the tangent along the state and every
+    coefficient the oracle has (the slipstream coefficients included), and the gradient
+    with respect to the slipstream coefficients, the propeller radius and the state."""
+    plain = _with_governor(_config("c172"))
+    _term_equals_oracle(_washed(plain), plain, "slipstream", 13, "slipstream",
+                        lambda g: g.propellers.radius)
 
 
 def _rated(ac):
@@ -229,34 +237,11 @@ def _rated(ac):
 def test_the_rate_factor_kernel_equals_the_oracle_in_value_and_both_modes():
     """The C172-like with rate factors (and the slipstream: both columns of the surface
     matrix at once): values, the tangent along the state and every coefficient (the rate
-    factors included), and the gradient with respect to the rate factors and the state."""
-    rng = np.random.default_rng(15)
-    ac = _rated(_washed(_with_governor(_config("c172"))))
-    B = 24
-    states = _states(ac, B, rng)
-    c = jax.tree.map(lambda x: x[:, 0], _controls(B, rng))
-    wind = jnp.asarray(rng.normal(size=(B, 3)) * 5.0)
-    kern = jax.jit(jax.vmap(_kernel_one, in_axes=(None, 0, 0, 0)))
-    orac = jax.jit(jax.vmap(_oracle_one, in_axes=(None, 0, 0, 0)))
-    d_k, d_o = kern(ac, states, c, wind), orac(ac, states, c, wind)
-    _assert_close(d_k, d_o, what="rate factor")
-    unrated = _washed(_with_governor(_config("c172")))
-    assert not np.allclose(d_o.omega_b, orac(unrated, states, c, wind).omega_b)
-
-    ds = jax.tree.map(lambda x: jnp.asarray(rng.normal(size=x.shape)), states)
-    dac = eqx.tree_at(lambda a: a.surfaces.rate_factor, _direction(ac, rng),
-                      jnp.asarray(rng.normal(size=ac.n_surfaces)))
-    _assert_close(*(_tangents(f, ac, dac, states, c, wind, ds) for f in (_kernel_one,
-                                                                        _oracle_one)),
-                  what="rate factor jvp")
-    proj = jax.tree.map(lambda x: jnp.asarray(rng.normal(size=x.shape)), states)
-    ((gk_k, _), gk_s), ((go_k, _), go_s) = (
-        _cotangents(f, ac, states, c, wind, proj,
-                    lambda g: (g.surfaces.rate_factor, g.surfaces.c0))
-        for f in (_kernel_one, _oracle_one))
-    _assert_close(gk_s, go_s, what="rate factor vjp state")
-    assert np.all(np.isfinite(gk_k)) and np.max(np.abs(go_k)) > 0
-    np.testing.assert_allclose(gk_k, go_k, rtol=RTOL, atol=RTOL * float(np.max(np.abs(go_k))))
+    factors included), and the gradient with respect to the rate factors, the drag areas
+    and the state."""
+    washed = _washed(_with_governor(_config("c172")))
+    _term_equals_oracle(_rated(washed), washed, "rate_factor", 15, "rate factor",
+                        lambda g: g.surfaces.c0)
 
 
 @pytest.mark.parametrize("fleet", [False, True])
