@@ -34,6 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._physics.aircraft import Aircraft
+from .._physics.rotations import axis_angle_matrix
 from .._validation import InputError
 
 __all__ = ["Param", "ParameterSpace", "coefficient_names"]
@@ -133,10 +134,8 @@ def turn_dihedral(surfaces_axes_b, side, angle):
     """Axes ``(n, 3, 3)`` turned about the body x axis so that each surface's dihedral grows
     by `angle` ``(n,)`` rad: ``R_x(-side angle) R_s`` (equation 3.17)."""
     phi = -jnp.asarray(side) * angle
-    c, s = jnp.cos(phi), jnp.sin(phi)
-    one, zero = jnp.ones_like(c), jnp.zeros_like(c)
-    rx = jnp.stack([jnp.stack([one, zero, zero], -1), jnp.stack([zero, c, -s], -1),
-                    jnp.stack([zero, s, c], -1)], -2)
+    x = jnp.array([1.0, 0.0, 0.0], dtype=surfaces_axes_b.dtype)
+    rx = jax.vmap(lambda a: axis_angle_matrix(x, a))(phi)
     return jnp.einsum("nij,njk->nik", rx, surfaces_axes_b)
 
 
