@@ -201,9 +201,14 @@ def lm_solve(problem: Problem, theta0, local0, arrays, n_iter: int, lam0: float 
         def project(x):
             return (jnp.clip(x[0], lo, hi), x[1])
 
+    def step(carry):
+        return _lm.iterate(carry, evaluate, linear, tol, tol, project=project,
+                           measured=lambda x: x[0])
+
     def body(carry, _):
-        carry = _lm.iterate(carry, evaluate, linear, tol, tol, project=project,
-                            measured=lambda x: x[0])
+        # once converged the iteration is the identity: skip its evaluation (under vmap
+        # the cond becomes a select and iterate's own test keeps the carry unchanged)
+        carry = jax.lax.cond(carry.converged, lambda c: c, step, carry)
         return carry, (carry.loss, carry.converged)
 
     p, k, S = theta0.shape[0], problem.n_local, problem.n_segments
