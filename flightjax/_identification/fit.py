@@ -493,7 +493,7 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
     corr[~free_idx, ~free_idx] = 1.0  # a fixed parameter: NaN but its own diagonal
     ident = se_theta < identifiability_threshold
     values = space.values(theta)
-    se_values = np.abs(space.value_jacobian(theta)) * se_theta
+    se_values = np.abs(space.value_jacobian(theta, values)) * se_theta
     notes = []
     for i, name in enumerate(space.names):
         if not ident[i]:

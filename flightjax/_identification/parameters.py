@@ -250,12 +250,20 @@ class ParameterSpace:
         """For each parameter, the member whose value :meth:`values` reports: the first
         one with a nonzero nominal value (a scale factor leaves zeros at zero, e.g. the
         aileron gain of an inboard segment), else the first."""
-        lookup = {e[0]: (e[1], e[2]) for e in _entries(self.aircraft)}
+        return list(self._representatives)
+
+    @functools.cached_property
+    def _lookup(self) -> dict:
+        """coefficient name -> (path, index) in the aircraft, computed once."""
+        return {e[0]: (e[1], e[2]) for e in _entries(self.aircraft)}
+
+    @functools.cached_property
+    def _representatives(self) -> tuple[str, ...]:
         out = []
         for m in self.members:
-            nonzero = [n for n in m if _value(self.aircraft, *lookup[n]) != 0.0]
+            nonzero = [n for n in m if _value(self.aircraft, *self._lookup[n]) != 0.0]
             out.append(nonzero[0] if nonzero else m[0])
-        return out
+        return tuple(out)
 
     @functools.cached_property
     def nominal_values(self) -> np.ndarray:
@@ -267,12 +275,12 @@ class ParameterSpace:
         """Representative coefficient value of each parameter, (p,) (see
         :meth:`representatives`)."""
         ac = self.apply(theta)
-        lookup = {e[0]: (e[1], e[2]) for e in _entries(self.aircraft)}
-        return np.array([_value(ac, *lookup[n]) for n in self.representatives()])
+        return np.array([_value(ac, *self._lookup[n]) for n in self._representatives])
 
-    def value_jacobian(self, theta) -> np.ndarray:
-        """d(value)/d(theta) of each parameter's representative value (diagonal), (p,)."""
-        v = self.values(theta)
+    def value_jacobian(self, theta, values=None) -> np.ndarray:
+        """d(value)/d(theta) of each parameter's representative value (diagonal), (p,);
+        `values`: :meth:`values` at `theta` if already computed."""
+        v = self.values(theta) if values is None else np.asarray(values)
         t = np.asarray(theta)
         return np.array([val if tr == "log" else 1.0 if tr == "offset" else val * (1 - val)
                          for val, tr, _ in zip(v, self.transforms, t, strict=True)])

@@ -174,7 +174,7 @@ def make_problem(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
             raise InputError(f"weights.{k}: must be a positive number, got {v!r}")
     flights = _flights(data)
     arrays, dt = _flight_arrays(flights, aircraft, dt, method)
-    stacked = jax.tree.map(lambda *x: jnp.asarray(np.stack(x)), *arrays)
+    stacked = jax.tree.map(lambda *x: np.stack(x), *arrays)  # cut on the host
     F, n = stacked["p_w"].shape[:2]
     sig = {k: float(v) for k, v in w.items()}
     L = max(1, int(round(segment_seconds / dt)))
@@ -204,14 +204,14 @@ def make_problem(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
             y = x[:, idx]
             return y.reshape((y.shape[0] * y.shape[1],) + y.shape[2:])  # works for 0 columns
 
-        arrays = {k: seg(v) for k, v in stacked.items()}
+        arrays = {k: jnp.asarray(seg(v)) for k, v in stacked.items()}
         n_local = 12 + aircraft.n_propellers
         n_seg = F * S
         locals0 = jnp.zeros((n_seg, n_local))
         n_res = int(jax.eval_shape(residuals, space.initial(), locals0, arrays).shape[0])
         return Problem(space, residuals, arrays, method, n_res, n_local, n_seg,
                        segment_residuals)
-    arrays = stacked
+    arrays = {k: jnp.asarray(v) for k, v in stacked.items()}
     locals0 = jnp.zeros((0, 0))
     n_res = int(jax.eval_shape(residuals, space.initial(), locals0, arrays).shape[0])
     return Problem(space, residuals, arrays, method, n_res)
