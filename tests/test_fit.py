@@ -141,6 +141,39 @@ def test_output_error_gradient_matches_finite_difference(c172, stall_data):
         np.testing.assert_allclose(g[i], fd, rtol=1e-5)
 
 
+def test_normal_equations_take_the_horizontal_offsets_columns_exactly(c172, stall_data):
+    """normal_equations computes the Jacobian of the horizontal position offsets from the
+    translation invariance of the dynamics, not by forward mode: the result must equal
+    the full jacfwd's (float64 rounding of sums over ~10^3 products: 1e-9 of the largest
+    entry is far above it, and a wrong column would be off by its own size)."""
+    from flightjax._identification.problem import normal_equations
+    from flightjax._solvers.levenberg_marquardt import residuals_and_jacobian
+
+    ac, _ = c172
+    pb = make_problem(ac, stall_data.crop(0.0, 4.0), SELECT, weights=WEIGHTS,
+                      segment_seconds=1.0)
+    rng = np.random.default_rng(0)
+    loc = jnp.asarray(0.01 * rng.normal(size=(pb.n_segments, pb.n_local)))  # m, m/s, rad
+    theta = jnp.asarray(OFF) * 0.1
+    got = jax.jit(lambda th, lo: normal_equations(pb, th, lo, pb.arrays))(theta, loc)
+
+    def full(th, lo):
+        def one(l, a):
+            r, (Jg, Jl) = residuals_and_jacobian(pb.segment_residuals, th, l, a,
+                                                 argnums=(0, 1))
+            return Jg.T @ Jg, Jg.T @ r, Jg.T @ Jl, Jl.T @ Jl, Jl.T @ r
+
+        Hgg, gg, Hgl, Hll, gl = jax.vmap(one)(lo, pb.arrays)
+        pr, pJ = residuals_and_jacobian(pb.space.prior_residuals, th)
+        return Hgg.sum(0) + pJ.T @ pJ, gg.sum(0) + pJ.T @ pr, Hgl, Hll, gl
+
+    want = jax.jit(full)(theta, loc)
+    assert pb.n_segments == 4
+    for name, a, b in zip(("Hgg", "gg", "Hgl", "Hll", "gl"), got[1:], want, strict=True):
+        a, b = np.asarray(a), np.asarray(b)
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-9 * np.max(np.abs(b)), err_msg=name)
+
+
 @pytest.mark.slow
 def test_twin_output_error_recovers_truth_within_three_standard_errors(c172, stall_data):
     ac, _ = c172

@@ -85,6 +85,9 @@ class Problem(NamedTuple):
     - `n_local`: nuisance parameters per segment (output error: the segment's initial
       state offsets; 0 for equation error); `n_segments`.
     - `segment_residuals(theta, local, segment)`: residuals of one segment (output error).
+    - `translation_columns(n_rows, dtype)`: the exact Jacobian ``(n_rows, 2)`` of one
+      segment's residuals with respect to its horizontal position offsets ``local[:2]``
+      (output error; see :func:`normal_equations`).
     - `sharding`: None, or the :class:`jax.sharding.Mesh` over whose ``"batch"`` axis
       :func:`fit` splits the segments.
     """
@@ -98,6 +101,7 @@ class Problem(NamedTuple):
     n_segments: int = 0
     segment_residuals: Callable | None = None
     sharding: Any = None
+    translation_columns: Callable | None = None
 
     def initial_locals(self):
         """Zero nuisance parameters, ``(n_segments, n_local)``."""
@@ -191,7 +195,7 @@ def make_problem(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
                 _RESIDUAL_FUNCTIONS.popitem(last=False)
     else:
         _RESIDUAL_FUNCTIONS.move_to_end(key)
-    space, residuals, segment_residuals = made
+    space, residuals, segment_residuals, translation_columns = made
 
     if method == "output_error":
         S = (n - 1) // L
@@ -210,7 +214,7 @@ def make_problem(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
         locals0 = jnp.zeros((n_seg, n_local))
         n_res = int(jax.eval_shape(residuals, space.initial(), locals0, arrays).shape[0])
         return Problem(space, residuals, arrays, method, n_res, n_local, n_seg,
-                       segment_residuals)
+                       segment_residuals, translation_columns=translation_columns)
     arrays = {k: jnp.asarray(v) for k, v in stacked.items()}
     locals0 = jnp.zeros((0, 0))
     n_res = int(jax.eval_shape(residuals, space.initial(), locals0, arrays).shape[0])
@@ -242,8 +246,8 @@ def _model_key(aircraft, fit, method, dt, L, sig):
 
 
 def _residual_functions(space: ParameterSpace, method, dt, L, sig):
-    """``(space, residuals, segment_residuals)`` of :func:`make_problem` (the second is
-    None for equation error)."""
+    """``(space, residuals, segment_residuals, translation_columns)`` of
+    :func:`make_problem` (the last two are None for equation error)."""
     n_prop = space.aircraft.n_propellers
     if method == "output_error":
         init_sigma = jnp.asarray([sig["p_w"]] * 3 + [sig["v_w"]] * 3 + [2 * sig["q_wb"]] * 3
@@ -276,7 +280,18 @@ def _residual_functions(space: ParameterSpace, method, dt, L, sig):
             r = jax.vmap(segment_residuals, in_axes=(None, 0, 0))(theta, local, arr)
             return jnp.concatenate([r.reshape(-1), space.prior_residuals(theta)])
 
-        return space, residuals, segment_residuals
+        def translation_columns(n_rows: int, dtype):
+            # the dynamics do not depend on the horizontal position (flat earth, uniform
+            # wind: docs/model.md, section 2), so an offset of it moves the whole
+            # simulated path and nothing else: its columns are the offset's own residual
+            # and every position sample's
+            J = np.zeros((n_rows, 2))
+            J[0, 0] = J[1, 1] = 1.0 / sig["p_w"]          # local / init_sigma
+            k = init_sigma.shape[0]
+            J[k:k + 3 * L:3, 0] = J[k + 1:k + 3 * L:3, 1] = 1.0 / sig["p_w"]
+            return jnp.asarray(J, dtype)
+
+        return space, residuals, segment_residuals, translation_columns
 
     def residuals(theta, local, arr):
         del local  # equation error has no nuisance parameters
@@ -296,7 +311,7 @@ def _residual_functions(space: ParameterSpace, method, dt, L, sig):
                                     arr["omega_dot_b"])
         return jnp.concatenate([r.reshape(-1), space.prior_residuals(theta)])
 
-    return space, residuals, None
+    return space, residuals, None, None
 
 
 def normal_equations(problem: Problem, theta, local, arrays):
@@ -314,10 +329,17 @@ def normal_equations(problem: Problem, theta, local, arrays):
         S = 0
         empty = jnp.zeros((S, theta.shape[0], 0)), jnp.zeros((S, 0, 0)), jnp.zeros((S, 0))
         return r, J.T @ J, J.T @ r, *empty
-    seg = problem.segment_residuals
+    seg, columns = problem.segment_residuals, problem.translation_columns
 
     def one(loc, a):
-        r, (Jg, Jl) = residuals_and_jacobian(seg, theta, loc, a, argnums=(0, 1))
+        # forward mode over the global parameters and the nuisance offsets but the
+        # horizontal position, whose two columns are known exactly (translation_columns):
+        # two tangent directions fewer
+        def f(th, rest):
+            return seg(th, jnp.concatenate([loc[:2], rest]), a)
+
+        r, (Jg, Jr) = residuals_and_jacobian(f, theta, loc[2:], argnums=(0, 1))
+        Jl = jnp.concatenate([columns(r.shape[0], r.dtype), Jr], axis=1)
         return r, Jg.T @ Jg, Jg.T @ r, Jg.T @ Jl, Jl.T @ Jl, Jl.T @ r
 
     r, Hgg, gg, Hgl, Hll, gl = jax.vmap(one)(local, arrays)
