@@ -184,8 +184,9 @@ def test_coefficients_independent_of_airspeed_and_density():
     stack, alpha = aircraft(), np.deg2rad(np.linspace(-30, 60, 19))
     a = polar(stack, alpha, 3 * DEG, cg_b=(0.3, 0, 0.05))
     b = polar(stack, alpha, 3 * DEG, cg_b=(0.3, 0, 0.05), airspeed=83.0, density=0.41)
-    for x, y in zip(a[2:], b[2:], strict=True):
-        np.testing.assert_allclose(x, y, rtol=1e-11, atol=1e-14)
+    for k in ("CL", "CD", "CY", "Cl", "Cm", "Cn"):
+        np.testing.assert_allclose(getattr(a, k), getattr(b, k), rtol=1e-11, atol=1e-14,
+                                   err_msg=k)
 
 
 def batch_64x16():

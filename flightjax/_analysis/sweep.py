@@ -19,7 +19,7 @@ so the coefficients do not depend on ``V`` or ``rho``.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+import dataclasses
 
 import equinox as eqx
 import jax
@@ -32,7 +32,7 @@ from .._physics.surface import Surface, surface_loads
 __all__ = ["Polar", "PolarSummary", "polar", "polar_summary", "polar_table"]
 
 
-class Polar(NamedTuple):
+class Polar(eqx.Module):
     """Coefficient curves over angle of attack.
 
     Shapes: ``alpha`` (n_alpha,) rad; ``beta`` () or (n_beta,) rad; each coefficient
@@ -51,13 +51,14 @@ class Polar(NamedTuple):
     def curve(self, index) -> Polar:
         """The curve(s) at batch `index` (an int or tuple of ints), e.g. ``p.curve((3, 5))``."""
         index = index if isinstance(index, tuple) else (index,)
-        return self._replace(**{k: getattr(self, k)[index] for k in _COEFFICIENTS})
+        return dataclasses.replace(self, **{k: getattr(self, k)[index]
+                                            for k in _COEFFICIENTS})
 
 
 _COEFFICIENTS = ("CL", "CD", "CY", "Cl", "Cm", "Cn")
 
 
-class PolarSummary(NamedTuple):
+class PolarSummary(eqx.Module):
     """Per-curve figures, each of shape ``Polar.CL.shape[:-1]``.
 
     - `CL_max`: largest lift coefficient on the grid.

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
@@ -55,7 +56,7 @@ def _layer_bases():
 _T_BASE, _P_BASE = _layer_bases()
 
 
-class Atmosphere(NamedTuple):
+class Atmosphere(eqx.Module):
     """Air properties; every field has the shape of the altitude given (``()`` for one).
     (docs/model.md, equation 5.3)
 

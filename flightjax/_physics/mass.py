@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
+import equinox as eqx
 import jax.numpy as jnp
 
 from .._validation import as_array, require_positive
@@ -11,7 +10,7 @@ from .._validation import as_array, require_positive
 __all__ = ["MassProperties", "mass_properties"]
 
 
-class MassProperties(NamedTuple):
+class MassProperties(eqx.Module):
     """Mass properties about the centre of gravity, in body axes (FRD).
     (docs/model.md, equations 2.1-2.2).
 
