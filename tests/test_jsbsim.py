@@ -242,5 +242,11 @@ def test_trim_point_climbing():
     # efficiency near 0.8 and the drag's change with alpha between them)
     extra = climb["mass_kg"] * 9.8 * 55.0 * math.sin(math.radians(2.0))
     assert 0.9 * extra < climb["power_w"] - level["power_w"] < 1.6 * extra
+    # the thrust rises by the weight's component along the path, W sin(2 deg) (plus the
+    # drag's change with alpha, a few per cent of it)
+    w_sin = climb["mass_kg"] * climb["gravity_mps2"] * math.sin(math.radians(2.0))
+    assert 0.9 * w_sin < climb["thrust_n"] - level["thrust_n"] < 1.3 * w_sin
+    # and it is about the power over the speed at a propeller efficiency of 0.6-0.9
+    assert 0.6 < level["thrust_n"] * 55.0 / level["power_w"] < 0.9
     with pytest.raises(fj.InputError, match="climb_angle_deg: must be a number between"):
         fjs.trim_point("c172p", 55.0, 1000.0, climb_angle_deg=95.0)

@@ -53,6 +53,7 @@ __all__ = ["record", "trim_point", "linearize", "record_phugoid", "steps_per_sec
 FT = 0.3048  # m per ft
 SLUG = 14.59390294  # kg per slug
 HP = 745.69987  # W per (mechanical) horsepower
+LBF = 4.4482216152605  # N per pound-force
 SLUG_FT2 = SLUG * FT * FT  # kg m^2 per slug ft^2
 #: Sign from JSBSim's ``fcs/<channel>-cmd-norm`` to flightjax's pilot sign.
 SIGNS = {"elevator": -1.0, "aileron": 1.0, "rudder": -1.0}
@@ -153,12 +154,13 @@ def trim_point(aircraft: str = "c172p", airspeed_mps: float = 55.0, altitude_m: 
     `climb_angle_deg`: flight-path angle, deg (positive climbing; default level).
 
     **Returns:** ``{"alpha_rad", "theta_rad", "throttle", "elevator", "aileron", "rudder",
-    "prop_omega_radps", "power_w", "gravity_mps2", "mass_kg", "inertia_b_kgm2"}``: controls
-    normalised with flightjax's pilot signs (positive elevator = nose up), propeller speed
-    (rad/s) and shaft power (W) of engine 0, the effective gravity (specific force
-    magnitude in the trim, m/s^2), and JSBSim's weight and balance at the trim: total mass
-    (kg) and the inertia tensor about the CG, ``(3, 3)`` kg m^2 in body axes (FRD; the
-    off-diagonal entries are the tensor's, minus JSBSim's products of inertia).
+    "prop_omega_radps", "power_w", "thrust_n", "gravity_mps2", "mass_kg",
+    "inertia_b_kgm2"}``: controls normalised with flightjax's pilot signs (positive elevator =
+    nose up), propeller speed (rad/s), shaft power (W) and thrust (N) of engine 0, the
+    effective gravity (specific force magnitude in the trim, m/s^2), and JSBSim's weight
+    and balance at the trim: total mass (kg) and the inertia tensor about the CG,
+    ``(3, 3)`` kg m^2 in body axes (FRD; the off-diagonal entries are the tensor's, minus
+    JSBSim's products of inertia).
 
     **Raises:** :class:`JSBSimTrimError` if the trim fails.
     """
@@ -172,6 +174,7 @@ def trim_point(aircraft: str = "c172p", airspeed_mps: float = 55.0, altitude_m: 
     out.pop("flaps")
     out["prop_omega_radps"] = fdm[_engine_prop(fdm, "propeller-rpm", 0)] * math.pi / 30
     out["power_w"] = fdm[_engine_prop(fdm, "power-hp", 0)] * HP
+    out["thrust_n"] = fdm[_engine_prop(fdm, "thrust-lbs", 0)] * LBF
     f = [fdm[f"forces/fb{a}-total-lbs"] for a in "xyz"]
     out["gravity_mps2"] = float(np.linalg.norm(f)) / fdm["inertia/mass-slugs"] * FT
     return out | _mass_properties(fdm)

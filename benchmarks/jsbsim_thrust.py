@@ -1,0 +1,154 @@
+"""JSBSim's c172p propeller against flightjax's fitted model in steady flight: thrust,
+throttle and propeller speed at trims over speed, altitude and climb angle.
+
+    python benchmarks/jsbsim_thrust.py      # writes docs/jsbsim-thrust.md (about a minute)
+
+Issue 18's held-out errors point at the engine and propeller (docs/jsbsim-derivatives.md:
+the fitted model needs 3.4 times JSBSim's throttle per degree of climb). A steady trim
+separates the two things a throttle error can come from: the **thrust** a trim needs is
+the drag plus the weight's component along the path (so it compares the drag), and the
+**throttle** that gives that thrust compares the engine and propeller law. At each
+condition both aircraft are trimmed (JSBSim's own trim, ``fj.jsbsim.trim_point``;
+``fj.trim`` of the model) and the table lists thrust, throttle and propeller speed of
+each. Then, per speed and altitude, the slopes over the climb angle: thrust per degree
+(weight and drag) and throttle per degree (the engine and propeller), and the
+throttle's change with altitude at a fixed speed and climb angle (the altitude law).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import math
+import pathlib
+import sys
+import time
+import warnings
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+import flightjax as fj  # noqa: E402
+from flightjax._physics.propulsion import propulsion_loads  # noqa: E402
+from flightjax._physics.rotations import quat_to_matrix  # noqa: E402
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+SPEEDS, ALTITUDES, CLIMBS = (45.0, 55.0, 65.0), (300.0, 1000.0, 2000.0), (-2.0, 0.0, 2.0)
+MODELS = {"config": ROOT / "configs" / "c172.toml",
+          "fitted": ROOT / "docs" / "c172-fitted-to-jsbsim.toml"}
+
+
+def model_point(ac, V, h, gamma_deg):
+    """(throttle, thrust N, propeller speed rad/s) of flightjax's trim, or None."""
+    try:
+        r = fj.trim(ac, V, h, math.radians(gamma_deg))
+    except fj.TrimError:
+        return None
+    s, c = r.state, r.controls
+    mp = ac.mass_properties()
+    R = quat_to_matrix(s.q_wb)
+    pl = propulsion_loads(ac.propellers, ac.engines, s.prop_omega, s.prop_pitch,
+                          R.T @ (-s.v_w), s.omega_b, mp.cg_b, fj.isa(jnp.asarray(h)).density,
+                          c.throttle, jnp.zeros(1), jnp.zeros(1))
+    return float(c.throttle), float(pl.thrust[0]), float(s.prop_omega[0])
+
+
+def jsbsim_point(V, h, gamma_deg):
+    try:
+        t = fj.jsbsim.trim_point("c172p", V, h, climb_angle_deg=gamma_deg)
+    except fj.jsbsim.JSBSimTrimError:
+        return None
+    return t["throttle"], t["thrust_n"], t["prop_omega_radps"]
+
+
+def slope(xs, ys):
+    ok = [(x, y) for x, y in zip(xs, ys, strict=True) if y is not None]
+    if len(ok) < 2:
+        return None
+    x, y = np.array(ok).T
+    return float(np.polyfit(x, y, 1)[0])
+
+
+def fmt(x, d=3):
+    return "-" if x is None else f"{x:.{d}g}"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", default=str(ROOT / "docs" / "jsbsim-thrust.md"))
+    args = ap.parse_args(argv)
+    warnings.simplefilter("ignore")
+    t0 = time.perf_counter()
+    acs = {k: fj.load_aircraft(p).aircraft for k, p in MODELS.items()}
+    pts = {}
+    for V in SPEEDS:
+        for h in ALTITUDES:
+            for g in CLIMBS:
+                pts[V, h, g] = {"JSBSim": jsbsim_point(V, h, g),
+                                **{k: model_point(a, V, h, g) for k, a in acs.items()}}
+                print(V, h, g, pts[V, h, g], file=sys.stderr, flush=True)
+    names = ["JSBSim", *MODELS]
+    L = ["# JSBSim's c172p propeller against flightjax's model in steady flight", "",
+         f"Measured {datetime.date.today()} with `python benchmarks/jsbsim_thrust.py` "
+         f"({time.perf_counter() - t0:.0f} s). JSBSim's own trim (`fj.jsbsim.trim_point`) "
+         "and `fj.trim` of the config (`configs/c172.toml`) and of the fitted model "
+         "(`docs/c172-fitted-to-jsbsim.toml`, docs/fit-jsbsim.md) at each speed, altitude "
+         "and climb angle; '-' where a trim fails (not enough power). The thrust a trim "
+         "needs is the drag plus `W sin(gamma)`: it compares the drag (and the weight: "
+         "JSBSim's c172p is lighter than the config); the throttle that gives it compares "
+         "the engine and propeller.", "",
+         "| speed [m/s] | altitude [m] | climb [deg] | thrust [N]: "
+         + ", ".join(names) + " | throttle: " + ", ".join(names)
+         + " | propeller speed [rpm]: " + ", ".join(names) + " |",
+         "|---|---|---|---|---|---|"]
+    for (V, h, g), p in pts.items():
+        cols = []
+        for i, d in ((1, 0), (0, 3), (2, 0)):
+            cols.append(" / ".join(fmt(None if p[n] is None else
+                                       (p[n][i] * 30 / math.pi if i == 2 else p[n][i]), d or 4)
+                                   for n in names))
+        L.append(f"| {V:g} | {h:g} | {g:g} | " + " | ".join(cols) + " |")
+    L += ["", "## Slopes", "",
+          "Per speed and altitude, least-squares slopes over the climb angles: the thrust "
+          "per degree of climb (the weight's share, `W pi/180`, plus the drag's change) "
+          "and the throttle per degree (what the engine and propeller need for it), "
+          "JSBSim / config / fitted.", "",
+          "| speed [m/s] | altitude [m] | thrust per degree [N] | throttle per degree |",
+          "|---|---|---|---|"]
+    ratio = {n: [] for n in MODELS}
+    for V in SPEEDS:
+        for h in ALTITUDES:
+            s_t = {n: slope(CLIMBS, [None if pts[V, h, g][n] is None else pts[V, h, g][n][1]
+                                      for g in CLIMBS]) for n in names}
+            s_u = {n: slope(CLIMBS, [None if pts[V, h, g][n] is None else pts[V, h, g][n][0]
+                                      for g in CLIMBS]) for n in names}
+            for n in MODELS:
+                if s_u[n] is not None and s_u["JSBSim"]:
+                    ratio[n].append(s_u[n] / s_u["JSBSim"])
+            L.append(f"| {V:g} | {h:g} | " + " / ".join(fmt(s_t[n]) for n in names) + " | "
+                     + " / ".join(fmt(s_u[n]) for n in names) + " |")
+    L += ["", "Throttle per degree, model / JSBSim, median over the speed-altitude pairs "
+          "where both trim: " + ", ".join(f"{n} {np.median(r):.2f}" if r else f"{n} -"
+                                         for n, r in ratio.items()) + ".", "",
+          "## The altitude law", "",
+          "The level-flight throttle at each speed against altitude (its change from 300 "
+          "to 2000 m), JSBSim / config / fitted:", "",
+          "| speed [m/s] | throttle at 300 m | throttle at 2000 m | change |", "|---|---|---|---|"]
+    for V in SPEEDS:
+        lo = [None if pts[V, 300.0, 0.0][n] is None else pts[V, 300.0, 0.0][n][0] for n in names]
+        hi = [None if pts[V, 2000.0, 0.0][n] is None else pts[V, 2000.0, 0.0][n][0]
+              for n in names]
+        ch = [None if a is None or b is None else b - a for a, b in zip(lo, hi, strict=True)]
+        L.append(f"| {V:g} | " + " / ".join(fmt(x) for x in lo) + " | "
+                 + " / ".join(fmt(x) for x in hi) + " | " + " / ".join(fmt(x) for x in ch) + " |")
+    pathlib.Path(args.out).write_text("\n".join(L) + "\n")
+    print(f"wrote {args.out}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
