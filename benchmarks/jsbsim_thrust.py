@@ -33,8 +33,6 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import flightjax as fj  # noqa: E402
-from flightjax._physics.propulsion import propulsion_loads  # noqa: E402
-from flightjax._physics.rotations import quat_to_matrix  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 SPEEDS, ALTITUDES, CLIMBS = (45.0, 55.0, 65.0), (300.0, 1000.0, 2000.0), (-2.0, 0.0, 2.0)
@@ -50,10 +48,11 @@ def model_point(ac, V, h, gamma_deg):
         return None
     s, c = r.state, r.controls
     mp = ac.mass_properties()
-    R = quat_to_matrix(s.q_wb)
-    pl = propulsion_loads(ac.propellers, ac.engines, s.prop_omega, s.prop_pitch,
-                          R.T @ (-s.v_w), s.omega_b, mp.cg_b, fj.isa(jnp.asarray(h)).density,
-                          c.throttle, jnp.zeros(1), jnp.zeros(1))
+    R = fj.rotations.quat_to_matrix(s.q_wb)
+    pl = fj.propulsion_loads(ac.propellers, ac.engines, s.prop_omega, s.prop_pitch,
+                             R.T @ (-s.v_w), s.omega_b, mp.cg_b,
+                             fj.isa(jnp.asarray(h)).density, c.throttle,
+                             c.prop_speed_target, c.prop_feather)
     return float(c.throttle), float(pl.thrust[0]), float(s.prop_omega[0])
 
 
@@ -107,9 +106,9 @@ def main(argv=None) -> int:
          "|---|---|---|---|---|---|"]
     for (V, h, g), p in pts.items():
         cols = []
-        for i, d in ((1, 0), (0, 3), (2, 0)):
+        for i, digits in ((1, 4), (0, 3), (2, 4)):  # thrust, throttle, speed in rpm
             cols.append(" / ".join(fmt(None if p[n] is None else
-                                       (p[n][i] * 30 / math.pi if i == 2 else p[n][i]), d or 4)
+                                       (p[n][i] * 30 / math.pi if i == 2 else p[n][i]), digits)
                                    for n in names))
         L.append(f"| {V:g} | {h:g} | {g:g} | " + " | ".join(cols) + " |")
     L += ["", "## Slopes", "",

@@ -250,7 +250,8 @@ def _residual_functions(space: ParameterSpace, method, dt, L, sig):
     :func:`make_problem` (the last two are None for equation error)."""
     n_prop = space.aircraft.n_propellers
     if method == "output_error":
-        init_sigma = jnp.asarray([sig["p_w"]] * 3 + [sig["v_w"]] * 3 + [2 * sig["q_wb"]] * 3
+        # a host array: read at trace time by translation_columns
+        init_sigma = np.asarray([sig["p_w"]] * 3 + [sig["v_w"]] * 3 + [2 * sig["q_wb"]] * 3
                                  + [sig["omega_b"]] * 3 + [sig["prop_omega"]] * n_prop)
 
         def segment_residuals(theta, local, a):
@@ -286,8 +287,8 @@ def _residual_functions(space: ParameterSpace, method, dt, L, sig):
             # simulated path and nothing else: its columns are the offset's own residual
             # and every position sample's
             J = np.zeros((n_rows, 2))
-            J[0, 0] = J[1, 1] = 1.0 / sig["p_w"]          # local / init_sigma
-            k = init_sigma.shape[0]
+            J[0, 0], J[1, 1] = 1.0 / init_sigma[0], 1.0 / init_sigma[1]
+            k = init_sigma.shape[0]                            # (local / init_sigma)
             J[k:k + 3 * L:3, 0] = J[k + 1:k + 3 * L:3, 1] = 1.0 / sig["p_w"]
             return jnp.asarray(J, dtype)
 
