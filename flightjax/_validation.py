@@ -138,6 +138,11 @@ def require_nonnegative(name: str, x) -> None:
     _check(name, x, lambda a: ~(a >= 0), ">= 0")
 
 
+def require_below(name: str, x, hi: float) -> None:
+    """Every element of ``x`` < ``hi``."""
+    _check(name, x, lambda a: ~(a < hi), f"< {hi}")
+
+
 def require_range(
     name: str, x, lo: float, hi: float, *, lo_open: bool = False, hi_open: bool = False
 ) -> None:

@@ -154,7 +154,7 @@ def test_config_reference_doc_lists_every_key():
     doc = (ROOT / "docs" / "config-reference.md").read_text()
     assert doc.strip() == reference_markdown().strip(), (
         "docs/config-reference.md is stale: run "
-        "`python -m flightjax.config_schema > docs/config-reference.md`")
+        "`flightjax config-reference > docs/config-reference.md`")
     for section, fields in SCHEMA.items():
         for f in fields:
             assert f"`{f.name}`" in doc

@@ -34,6 +34,24 @@ def test_gagg_ferrar_altitude_and_throttle_laws():
     assert float(engine_power_available(ENGINE, 1.0, 0.0)) == 0.0  # no air, no power
 
 
+def test_negative_idle_fraction_is_a_dead_band_not_a_brake():
+    """Below 0 the throttle law is steeper: no power up to -idle / (1 - idle), the same
+    full power at 1, never negative (a stopped propeller is not driven backwards)."""
+    e = PistonEngine(power_sl=150e3, idle_fraction=-0.6)
+    t0 = 0.6 / 1.6
+    P = lambda t: float(engine_power_available(e, t, RHO_SEA_LEVEL))  # noqa: E731
+    assert P(1.0) == pytest.approx(150e3, rel=1e-14)
+    assert P(0.0) == 0.0 and P(t0 * 0.99) == 0.0
+    assert P(0.7) == pytest.approx(150e3 * (-0.6 + 1.6 * 0.7), rel=1e-14)
+    assert float(engine_torque(e, 0.0, 0.0, RHO_SEA_LEVEL)) == 0.0
+    # the slope is 1 - idle above the dead band, 0 inside it
+    g = jax.grad(lambda t: engine_power_available(e, t, RHO_SEA_LEVEL))
+    assert float(g(0.7)) == pytest.approx(150e3 * 1.6, rel=1e-14)
+    assert float(g(0.2)) == 0.0
+    check_grads(lambda idle, t: engine_torque(PistonEngine(150e3, 60.0, idle), t, 150.0, 1.0),
+                (jnp.asarray(-0.6), jnp.asarray(0.7)), order=1, modes=("fwd", "rev"), eps=1e-6)
+
+
 def test_torque_finite_and_c1_at_low_speed():
     def tau(w):
         return engine_torque(ENGINE, 1.0, w, RHO_SEA_LEVEL)
@@ -73,7 +91,8 @@ def test_check_grads(w):
 @pytest.mark.parametrize("field,value,message", [
     ("power_sl", 0.0, r"engine\.power_sl: must be > 0"),
     ("omega_stall", -1.0, r"engine\.omega_stall: must be > 0"),
-    ("idle_fraction", 1.0, r"engine\.idle_fraction: must be in \[0\.0, 1\.0\)"),
+    ("idle_fraction", 1.0, r"engine\.idle_fraction: must be < 1\.0, got 1"),
+    ("idle_fraction", float("nan"), r"engine\.idle_fraction"),
     ("friction", -0.1, r"engine\.friction: must be >= 0"),
 ])
 def test_bad_input_is_a_clear_input_error(field, value, message):

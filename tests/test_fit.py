@@ -300,6 +300,28 @@ def test_bounds_hold_inside_the_iteration(c172, stall_data):
         ParameterSpace(ac, [Param("htail*.control_gain[0]", bounds=(0.1, 1.0))]).theta_bounds()
 
 
+def test_offsets_stay_where_the_config_loads(c172, tmp_path):
+    """An offset-fitted coefficient with a valid range (engine friction >= 0, idle fraction
+    < 1, slipstream >= 0) is bounded by it, for every member of a shared group; bounds
+    that reach outside it are refused; the clipped aircraft saves and loads again."""
+    ac, _ = c172
+    sp = ParameterSpace(ac, ["prop.engine.friction", "prop.engine.idle_fraction",
+                             "htail*.slipstream"])
+    theta = sp.clip(jnp.array([-5.0, 3.0, -2.0]))
+    vals = sp.values(theta)
+    assert vals[0] == 0.0 and 1 - 1e-8 < vals[1] < 1.0 and vals[2] == 0.0
+    moved = sp.apply(theta)
+    assert np.all(np.asarray(moved.surfaces.slipstream) >= 0)
+    fj.save_aircraft(moved, tmp_path / "clipped.toml")
+    back = fj.load_aircraft(tmp_path / "clipped.toml").aircraft
+    assert float(back.engines.friction[0]) == 0.0
+    # a negative idle fraction (a steeper throttle law, docs/model.md 4.6) is inside
+    low = ParameterSpace(ac, [Param("prop.engine.idle_fraction", bounds=(-1.5, 0.5))])
+    assert low.values(low.clip(jnp.array([-9.0])))[0] == pytest.approx(-1.5, abs=1e-12)
+    with pytest.raises(fj.InputError, match=r"reach outside .*\[0, inf\]"):
+        ParameterSpace(ac, [Param("prop.engine.friction", bounds=(-1.0, 2.0))]).theta_bounds()
+
+
 def test_the_prior_value_of_each_transform(c172):
     from flightjax._identification.fit import _prior_theta
 

@@ -59,6 +59,13 @@ _ENGINES = {
 }
 
 
+#: (lo, hi) of the offset-fitted coefficients whose loaders accept only a range (the
+#: others are unbounded): a fit keeps them inside it, so that the fitted aircraft's saved
+#: config loads. An open end (``idle_fraction < 1``) is held 1e-9 inside.
+_VALID = {"slipstream": (0.0, np.inf), "friction": (0.0, np.inf),
+          "idle_fraction": (-np.inf, 1.0 - 1e-9), "min_throttle": (0.0, 1.0)}
+
+
 @dataclass(frozen=True)
 class Param:
     """A fit selection: `pattern` (see the module docstring), `shared` (one parameter for
@@ -302,15 +309,28 @@ class ParameterSpace:
     def theta_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """``(lo, hi)``, each ``(p,)``: the parameters' bounds (on the values) in `theta`
         (-inf/inf where a parameter has none; logit parameters are bounded by their
-        transform)."""
+        transform). An offset coefficient with a valid range (:data:`_VALID`: a
+        slipstream coefficient or an engine friction >= 0, an idle fraction < 1) is kept
+        inside it, every member of a shared group; bounds that reach outside it are an
+        :class:`InputError`."""
         lo = np.full(self.size, -np.inf)
         hi = np.full(self.size, np.inf)
         nominal = self.nominal_values
         for i, p in enumerate(self.params):
+            tr = self.transforms[i]
+            valid = self._valid_offsets(i) if tr == "offset" else None
+            if valid is not None:
+                lo[i], hi[i] = valid
             if p.bounds is None:
                 continue
             a, b = p.bounds
-            tr = self.transforms[i]
+            if valid is not None:
+                v_lo, v_hi = _VALID[self._lookup[self.members[i][0]][0][-1]]
+                if min(a, b) < v_lo or max(a, b) > v_hi:
+                    raise InputError(
+                        f"fit: bounds {p.bounds} of {p.pattern!r} reach outside the values "
+                        f"its coefficient can take, [{v_lo:g}, {v_hi:g}] (a fitted aircraft "
+                        "there would not load)")
             if tr == "log":  # a scale factor: the bounds' ratios to the value
                 r = sorted((a / nominal[i], b / nominal[i])) if nominal[i] != 0 else (0, 0)
                 if not r[1] > 0:
@@ -319,8 +339,18 @@ class ParameterSpace:
                                      "scale factor keeps the sign)")
                 lo[i], hi[i] = np.log(max(r[0], 1e-300)), np.log(r[1])
             elif tr == "offset":
-                lo[i], hi[i] = a - nominal[i], b - nominal[i]
+                lo[i], hi[i] = max(lo[i], a - nominal[i]), min(hi[i], b - nominal[i])
         return lo, hi
+
+    def _valid_offsets(self, i):
+        """``(lo, hi)`` of offset parameter `i`'s theta that keep every member inside its
+        valid range (:data:`_VALID`), or None when the coefficient has none."""
+        field = self._lookup[self.members[i][0]][0][-1]
+        if field not in _VALID:
+            return None
+        v_lo, v_hi = _VALID[field]
+        nom = np.array([_value(self.aircraft, *self._lookup[n]) for n in self.members[i]])
+        return float(np.max(v_lo - nom)), float(np.min(v_hi - nom))
 
     def clip(self, theta):
         """Project `theta` into the parameters' bounds (on the values)."""

@@ -37,7 +37,7 @@ class Field:
       ``matrix3``, ``channel``, ``choice`` (one of `choices`), ``route`` (two integers:
       an output and a side), ``ints`` (a list of integers), ``table`` (a sub-table) or
       ``tables`` (an array of tables).
-    - `check`: ``positive``, ``nonnegative``, ``fraction`` (0..1), ``below1`` (0..1),
+    - `check`: ``positive``, ``nonnegative``, ``fraction`` (0..1), ``below1`` (< 1),
       ``eta`` (0 < x <= 1), ``spin`` (+1 or -1), ``unit`` (nonzero vector), ``int>=1``,
       ``int>=2``, ``segments`` (1 .. :data:`MAX_SEGMENTS`), ``exponent`` (2 ..
       :data:`MAX_EXPONENT`), ``binary`` (0 or 1) or None.
@@ -282,7 +282,8 @@ SCHEMA: dict[str, list[Field]] = {
         F("power_sl", "float", REQUIRED, "W", "Full-throttle power at sea level.", "positive"),
         F("omega_stall", "float", 60.0, "rad/s", "Below this the torque stops rising.",
           "positive"),
-        F("idle_fraction", "float", 0.05, "", "Power fraction at closed throttle.", "below1"),
+        F("idle_fraction", "float", 0.05, "", "Power fraction at closed throttle (below 0: "
+          "no power up to the throttle -idle / (1 - idle)).", "below1"),
         F("friction", "float", 0.0, "N m s/rad", "Viscous friction.", "nonnegative"),
         F("density_lapse", "float", 1.0, "",
           "1: piston engine (power lapses with density, Gagg-Ferrar); 0: electric motor.",
@@ -460,7 +461,7 @@ def _check(check: str | None, x, path: str, problems: list[str]) -> None:
             "positive": None if v > 0 else "must be > 0",
             "nonnegative": None if v >= 0 else "must be >= 0",
             "fraction": None if 0 <= v <= 1 else "must be in [0, 1]",
-            "below1": None if 0 <= v < 1 else "must be in [0, 1)",
+            "below1": None if v < 1 else "must be < 1",
             "eta": None if 0 < v <= 1 else "must be in (0, 1]",
             "spin": None if v in (1, 0, -1) else "must be +1, -1 or 0",
             "binary": None if v in (0, 1) else "must be 0 or 1",

@@ -13,8 +13,11 @@ It is 1 at sea level, about 0.71 at 3 km, and reaches 0 only at ``sigma = 0.117`
 ``P ∝ sigma`` law gives 5 % more power at 3 km. Superchargers and
 turbochargers (full power up to a critical altitude) are not modelled.
 
-Throttle. ``P = P_max(rho) (idle + (1 - idle) clip(throttle, 0, 1))``: manifold pressure, and
-so power, is roughly linear in throttle; `idle_fraction` is the power left at closed throttle.
+Throttle. ``P = P_max(rho) max(idle + (1 - idle) clip(throttle, 0, 1), 0)``: manifold
+pressure, and so power, is roughly linear in throttle; `idle_fraction` is the power left at
+closed throttle. A negative `idle_fraction` is a steeper law with a dead band: no power up
+to the throttle ``-idle / (1 - idle)``, full power at 1 (the steady thrust of JSBSim's
+c172p rises that steeply with its throttle, docs/identification.md).
 
 Torque. Constant power above `omega_stall`, ``tau = P / omega``; below it a quadratic that
 matches value and slope at `omega_stall` and has zero slope at rest, so the torque is
@@ -79,7 +82,8 @@ class PistonEngine(eqx.Module):
 
     - `power_sl`: () W, full-throttle power at sea-level density.
     - `omega_stall`: () rad/s, below this speed the torque stops rising as ``P / omega``.
-    - `idle_fraction`: () fraction of full power at closed throttle, in [0, 1).
+    - `idle_fraction`: () fraction of full power at closed throttle, < 1; below 0 the
+      throttle has a dead band up to ``-idle / (1 - idle)`` (no power there).
     - `friction`: () N m s/rad, viscous friction coefficient, >= 0.
     - `density_lapse`: () in [0, 1]: 1 for a normally aspirated piston engine (the
       Gagg-Ferrar lapse), 0 for an engine whose power does not depend on the air (an
@@ -103,7 +107,7 @@ class PistonEngine(eqx.Module):
         v.require_range(f"{name}.density_lapse", self.density_lapse, 0.0, 1.0)
         v.require_positive(f"{name}.power_sl", self.power_sl)
         v.require_positive(f"{name}.omega_stall", self.omega_stall)
-        v.require_range(f"{name}.idle_fraction", self.idle_fraction, 0.0, 1.0, hi_open=True)
+        v.require_below(f"{name}.idle_fraction", self.idle_fraction, 1.0)
         v.require_nonnegative(f"{name}.friction", self.friction)
 
     @staticmethod
@@ -123,7 +127,8 @@ def engine_power_available(engine: PistonEngine, throttle, density):
     gagg_ferrar = jnp.maximum(sigma - (1.0 - sigma) / _GAGG_FERRAR, 0.0)
     altitude_factor = 1.0 - engine.density_lapse * (1.0 - gagg_ferrar)
     t = jnp.clip(throttle, 0.0, 1.0)
-    setting = engine.idle_fraction + (1.0 - engine.idle_fraction) * t
+    # no negative power: an idle fraction below 0 is a dead band, not a brake
+    setting = jnp.maximum(engine.idle_fraction + (1.0 - engine.idle_fraction) * t, 0.0)
     return engine.power_sl * altitude_factor * setting
 
 
