@@ -33,6 +33,7 @@ import datetime
 import pathlib
 import re
 import sys
+import tempfile
 import time
 import warnings
 
@@ -130,8 +131,32 @@ YASIM_ENGINE_RPM, MIN_THROTTLE_BOUNDS = 2700.0, (-0.9, 0.9)
 STEPS, TOL = 60, 1e-5
 
 
+#: The JSBSim model flown: c172p, or (``--jsbsim-free-stream-controls``) a copy of it
+#: written by :func:`free_stream_controls_model`.
+MODEL = ["c172p"]
+
+
+def free_stream_controls_model(folder) -> pathlib.Path:
+    """JSBSim's c172p with its elevator and rudder moments (``Cmde``, ``Cndr``, the only
+    terms that use the propeller's induced dynamic pressure ``qbar-induced-psf``) at the
+    free stream's dynamic pressure, as a model file in `folder`: a diagnostic of how much
+    of the fit's error the slipstream on the control surfaces makes (flightjax's
+    slipstream term acts on a whole surface, not on its deflection alone)."""
+    import jsbsim
+
+    text = (pathlib.Path(jsbsim.__file__).parent / "aircraft" / "c172p" / "c172p.xml"
+            ).read_text()
+    uses = "<property>aero/function/qbar-induced-psf</property>"
+    if text.count(uses) != 2:
+        raise RuntimeError(f"c172p.xml of JSBSim {jsbsim.__version__}: expected the induced "
+                           f"dynamic pressure in two terms, found {text.count(uses)}")
+    path = pathlib.Path(folder) / "c172p-free-stream-controls.xml"
+    path.write_text(text.replace(uses, "<property>aero/qbar-psf</property>"))
+    return path
+
+
 def record(conditions, seconds):
-    return [fj.jsbsim.record("c172p", m, seconds=seconds, airspeed_mps=v, altitude_m=h)
+    return [fj.jsbsim.record(MODEL[0], m, seconds=seconds, airspeed_mps=v, altitude_m=h)
             for v, h, _, m in conditions]
 
 
@@ -281,7 +306,13 @@ def main() -> int:
     ap.add_argument("--no-slipstream", action="store_true",
                     help="leave out the slipstream coefficients (the fits before the "
                     "extension; writes out/fit-jsbsim-no-slipstream.md, not the docs)")
+    ap.add_argument("--jsbsim-free-stream-controls", action="store_true",
+                    help="fly a copy of JSBSim's c172p whose elevator and rudder moments "
+                    "do not see the propeller's slipstream (a diagnostic; "
+                    "free_stream_controls_model)")
     args = ap.parse_args()
+    if args.jsbsim_free_stream_controls:
+        MODEL[0] = str(free_stream_controls_model(tempfile.mkdtemp(prefix="fit-jsbsim-")))
     groups = list(GROUPS[:2] if args.quick else GROUPS)
     if args.no_slipstream:
         groups = [(name, [p for p in pats if not p.endswith(".slipstream")])
@@ -300,14 +331,16 @@ def main() -> int:
         except ValueError:
             ap.error(f"--extra: expected PATTERN=LO:HI[@G] with G in 1..{len(GROUPS)}, "
                      f"got {e!r}")
-    variant = [name for name, on in (("no-slipstream", args.no_slipstream),
+    variant = [name for name, on in (("jsbsim-free-stream-controls",
+                                      args.jsbsim_free_stream_controls),
+                                     ("no-slipstream", args.no_slipstream),
                                      ("jsbsim-mass", args.jsbsim_mass),
                                      ("yasim-engine", args.yasim_engine)) if on]
     variant += [f"{p}={lo:g}:{hi:g}@{extra_group[p] + 1}" for p, (lo, hi) in extra.items()]
     official = not args.quick and segment == SEGMENT and not variant
     cfg = fj.load_aircraft(ROOT / "configs" / "c172.toml")
     if args.jsbsim_mass:
-        wb = fj.jsbsim.trim_point("c172p", TRAIN[0][0], TRAIN[0][1])
+        wb = fj.jsbsim.trim_point(MODEL[0], TRAIN[0][0], TRAIN[0][1])
         cfg = dataclasses.replace(cfg, aircraft=cfg.aircraft.with_mass_properties(
             wb["mass_kg"], wb["inertia_b_kgm2"]))
     if args.yasim_engine:
@@ -358,6 +391,7 @@ def main() -> int:
              f"Measured {datetime.date.today().isoformat()} with "
              f"`python benchmarks/fit_jsbsim.py{' --quick' if args.quick else ''}"
              f"{f' --segment {segment:g}' if segment != SEGMENT else ''}"
+             f"{' --jsbsim-free-stream-controls' if args.jsbsim_free_stream_controls else ''}"
              f"{' --no-slipstream' if args.no_slipstream else ''}"
              f"{' --jsbsim-mass' if args.jsbsim_mass else ''}"
              f"{' --yasim-engine' if args.yasim_engine else ''}"

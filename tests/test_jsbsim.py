@@ -143,6 +143,30 @@ def test_csv_round_trip_of_a_recording(level, tmp_path):
         np.testing.assert_array_equal(getattr(back, name), a, err_msg=name)
 
 
+def test_a_model_file_is_a_model(tmp_path):
+    """A model given by its file (a modified copy of c172p): unmodified it trims as the
+    named model; with the elevator's pitching moment (``Cmde``) halved, the trim needs
+    more than 1.5 times the elevator (2.3: not exactly twice, since the elevator's own lift
+    moves alpha and the normalised command maps to unequal travel up and down)."""
+    import pathlib
+
+    import jsbsim
+
+    text = (pathlib.Path(jsbsim.__file__).parent / "aircraft/c172p/c172p.xml").read_text()
+    (tmp_path / "same.xml").write_text(text)
+    assert text.count("<value>-1.1220</value>") == 1
+    (tmp_path / "weak.xml").write_text(text.replace("<value>-1.1220</value>",
+                                                    "<value>-0.5610</value>"))
+    ref = fjs.trim_point("c172p", 55.0, 1000.0)
+    same = fjs.trim_point(tmp_path / "same.xml", 55.0, 1000.0)
+    weak = fjs.trim_point(str(tmp_path / "weak.xml"), 55.0, 1000.0)
+    for k in ("alpha_rad", "throttle", "elevator"):
+        assert same[k] == pytest.approx(ref[k], rel=1e-9, abs=1e-12)
+    assert weak["elevator"] < 1.5 * ref["elevator"] < 0  # more nose-down elevator
+    with pytest.raises(fj.InputError, match="no JSBSim model file"):
+        fjs.trim_point(tmp_path / "missing.xml")
+
+
 def test_stall_entry_stops_past_the_stall_angle():
     d = fjs.record("c172p", mn.stall_entry(rate=0.1, start=0.5), seconds=60.0, dt=1 / 60)
     assert d.metadata["stopped_at_s"] == pytest.approx(d.t[-1]) and d.t[-1] < 30

@@ -34,6 +34,7 @@ from __future__ import annotations
 import atexit
 import math
 import os
+import pathlib
 import shutil
 import tempfile
 import time
@@ -85,14 +86,26 @@ def _output_dir() -> str:
     return _OUTPUT_DIR[0]
 
 
-def _new_fdm(aircraft: str, dt: float):
+def _new_fdm(aircraft: str | os.PathLike, dt: float):
+    """A JSBSim instance of `aircraft`: a model name in JSBSim's own aircraft folder
+    (``"c172p"``), or the path of a model file (``.xml``; its engines and propellers are
+    looked up in JSBSim's engine folder)."""
     jsbsim = _jsbsim()
     os.environ.setdefault("JSBSIM_DEBUG", "0")  # no start-up banner
     fdm = jsbsim.FGFDMExec(None)
     fdm.set_debug_level(0)
     fdm.set_output_path(_output_dir())
-    if not fdm.load_model(aircraft):
-        raise InputError(f"aircraft: JSBSim has no model {aircraft!r}")
+    name = os.fspath(aircraft)
+    if name.endswith(".xml"):
+        path = pathlib.Path(name)
+        if not path.is_file():
+            raise InputError(f"aircraft: no JSBSim model file {name!r}")
+        fdm.set_aircraft_path(str(path.resolve().parent))
+        loaded = fdm.load_model(path.stem, False)
+    else:
+        loaded = fdm.load_model(name)
+    if not loaded:
+        raise InputError(f"aircraft: JSBSim has no model {name!r}")
     fdm.disable_output()  # after loading, so that the model's own <output>s are off too
     fdm.set_dt(dt)
     return fdm
@@ -149,9 +162,10 @@ def trim_point(aircraft: str = "c172p", airspeed_mps: float = 55.0, altitude_m: 
                climb_angle_deg: float = 0.0) -> dict:
     """JSBSim's own trim of straight flight, level or at a steady climb angle.
 
-    **Arguments:** `aircraft`: JSBSim model name; `airspeed_mps`: true airspeed, m/s;
-    `altitude_m`: above sea level, m; `latitude_deg`, `heading_deg`: where and which way;
-    `climb_angle_deg`: flight-path angle, deg (positive climbing; default level).
+    **Arguments:** `aircraft`: JSBSim model name, or the path of a model file (``.xml``);
+    `airspeed_mps`: true airspeed, m/s; `altitude_m`: above sea level, m; `latitude_deg`,
+    `heading_deg`: where and which way; `climb_angle_deg`: flight-path angle, deg (positive
+    climbing; default level).
 
     **Returns:** ``{"alpha_rad", "theta_rad", "throttle", "elevator", "aileron", "rudder",
     "prop_omega_radps", "power_w", "thrust_n", "gravity_mps2", "mass_kg",
@@ -324,7 +338,8 @@ def record(aircraft: str = "c172p", manoeuvre: Manoeuvre | None = None, seconds:
 
     **Arguments:**
 
-    - `aircraft`: JSBSim model name (e.g. ``"c172p"``).
+    - `aircraft`: JSBSim model name (e.g. ``"c172p"``), or the path of a model file
+      (``.xml``, e.g. a modified copy of one; its engines from JSBSim's engine folder).
     - `manoeuvre`: a :class:`flightjax.manoeuvres.Manoeuvre` (offsets on the trim, in
       flightjax's signs); default none (hands off).
     - `seconds`: recording length, s; `dt`: JSBSim's step, s.
@@ -377,7 +392,7 @@ def record(aircraft: str = "c172p", manoeuvre: Manoeuvre | None = None, seconds:
             stopped = k * dt
             break
     metadata = {
-        "aircraft": aircraft, "source": f"JSBSim {_jsbsim().__version__}", "dt": dt,
+        "aircraft": os.fspath(aircraft), "source": f"JSBSim {_jsbsim().__version__}", "dt": dt,
         "airspeed_mps": airspeed_mps, "origin_altitude_m": altitude_m,
         "latitude_deg": latitude_deg, "heading_deg": heading_deg,
         "trim_alpha_rad": samples[0]["air"][1], "trim_theta_rad": samples[0]["euler"][1],
