@@ -218,6 +218,45 @@ def test_gradient_with_checkpointing_matches_simulate():
         g = jax.grad(loss_batch)(ac.surfaces.c0, every)
         np.testing.assert_allclose(g, g_ref, rtol=1e-10, atol=1e-12 * np.max(np.abs(g_ref)))
 
+    # a loss on the last state only (save_every = n_steps): segments inside the interval
+    def last_batch(c0, every):
+        a = eqx.tree_at(lambda a: a.surfaces.c0, ac, c0)
+        t = fj.simulate_batch(a, states, 0.01, n, controls=r.controls, save_every=n,
+                              checkpoint_every=every)
+        return jnp.mean((t.p_w[:, -1] - target[-1]) ** 2)
+
+    def last_ref(c0):
+        a = eqx.tree_at(lambda a: a.surfaces.c0, ac, c0)
+        return jnp.mean((fj.simulate(a, r.state, 0.01, n, controls=r.controls).p_w[-1]
+                         - target[-1]) ** 2)
+
+    g_ref = jax.grad(last_ref)(ac.surfaces.c0)
+    for every in (6, n):
+        g = jax.grad(last_batch)(ac.surfaces.c0, every)
+        np.testing.assert_allclose(g, g_ref, rtol=1e-10, atol=1e-12 * np.max(np.abs(g_ref)))
+
+
+def test_checkpointed_gradient_memory_grows_like_the_root_of_the_horizon():
+    """XLA's temporary memory of the compiled gradient of a loss on the last state: with
+    segments of K ~ sqrt(n) steps it grows like n / K + K (x4 from 64 to 1024 steps),
+    without them like n (x16); the bound between, x8, separates the two."""
+    ac = _config("uav")
+    r = fj.trim(ac, 16.0, 100.0)
+    states = jax.tree.map(lambda x: jnp.broadcast_to(x, (2,) + x.shape), r.state)
+
+    def temp(n, every):
+        def loss(c0):
+            a = eqx.tree_at(lambda a: a.surfaces.c0, ac, c0)
+            t = fj.simulate_batch(a, states, 0.01, n, controls=r.controls, save_every=n,
+                                  checkpoint_every=every)
+            return jnp.sum(t.p_w[:, -1] ** 2)
+
+        compiled = jax.jit(jax.grad(loss)).lower(ac.surfaces.c0).compile()
+        return compiled.memory_analysis().temp_size_in_bytes
+
+    assert temp(1024, 32) / temp(64, 8) < 8
+    assert temp(1024, None) / temp(64, None) > 8
+
 
 def test_no_retrace_for_new_values():
     ac = _config("uav")
@@ -257,7 +296,8 @@ def test_polar_batch_equals_polar_and_does_not_retrace_for_new_values():
 @pytest.mark.parametrize("kwargs,match", [
     (dict(n_steps=0), "n_steps: must be a positive integer"),
     (dict(save_every=3), r"save_every: must divide n_steps \(10\)"),
-    (dict(checkpoint_every=4), "checkpoint_every: must be a multiple"),
+    (dict(checkpoint_every=4), r"checkpoint_every: must divide n_steps \(10\)"),
+    (dict(save_every=5, checkpoint_every=2), "a multiple or a divisor of save_every"),
     (dict(controls=fj.Controls(throttle=jnp.ones(3))), r"controls.throttle: expected shape"),
     (dict(wind_w=jnp.ones((2, 3))), r"wind_w: expected shape"),
     (dict(dt=-0.1), "dt: must be > 0"),

@@ -238,7 +238,8 @@ def simulate_batch(aircraft: Aircraft, states: State, dt, n_steps: int,
       :data:`DEFAULT_CHUNK`); `chunk` is its old name (deprecated).
     - `save_every`: record every `save_every`-th state (must divide `n_steps`).
     - `checkpoint_every`: for reverse-mode gradients over long rollouts: rematerialise in
-      segments of this many steps (a multiple of `save_every` dividing `n_steps`); the
+      segments of this many steps (dividing `n_steps`, and a multiple of `save_every` or a
+      divisor of it: ``save_every=n_steps`` for a loss on the last state); the
       backward pass keeps the states at segment boundaries plus one segment's intermediates,
       so memory grows like ``n_steps / K + K`` (pick ``K ~ sqrt(n_steps)``) instead of
       ``n_steps``. None: keep everything (fastest when it fits).
@@ -257,10 +258,10 @@ def simulate_batch(aircraft: Aircraft, states: State, dt, n_steps: int,
         raise InputError(f"save_every: must divide n_steps ({n_steps}), got {save_every}")
     if checkpoint_every is not None:
         if (not isinstance(checkpoint_every, int) or isinstance(checkpoint_every, bool)
-                or checkpoint_every < 1 or checkpoint_every % save_every
-                or n_steps % checkpoint_every):
-            raise InputError(f"checkpoint_every: must be a multiple of save_every "
-                             f"({save_every}) that divides n_steps ({n_steps}), got "
+                or checkpoint_every < 1 or n_steps % checkpoint_every
+                or (checkpoint_every % save_every and save_every % checkpoint_every)):
+            raise InputError(f"checkpoint_every: must divide n_steps ({n_steps}) and be a "
+                             f"multiple or a divisor of save_every ({save_every}), got "
                              f"{checkpoint_every!r}")
     if chunk is not None:
         warnings.warn("simulate_batch(chunk=...) is deprecated: use aircraft_per_chunk=",

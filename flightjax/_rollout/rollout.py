@@ -62,7 +62,8 @@ def rollout(prep: dk.Prepared, y0: State, dt, ctrl, wind, *, n_lanes: int, n_ste
     - `n_lanes`: 0 (one aircraft) or 1; `n_steps`, `save_every`: static; the trajectory
       holds every `save_every`-th state.
     - `checkpoint_every`: None, or rematerialise the reverse pass in segments of this many
-      steps (memory ``n_steps / K + K`` instead of ``n_steps``).
+      steps (memory ``n_steps / K + K`` instead of ``n_steps``): a multiple of `save_every`
+      (segments of whole recording intervals) or a divisor of it (segments inside each).
     - `unroll_stages`: static; one aircraft (`n_lanes` 0) writes out RK4's four stages
       (the faster forward rollout), False loops over them (a program about 4 times
       smaller: the fits, whose Jacobians otherwise compile 2.6 times longer).
@@ -152,21 +153,34 @@ def rollout(prep: dk.Prepared, y0: State, dt, ctrl, wind, *, n_lanes: int, n_ste
     def state_of(carry):
         return carry if envelope is None else carry[0]
 
+    def steps(carry, k0, n):  # n steps from step k0
+        if n == 1:
+            return step(carry, k0)
+        carry, _ = jax.lax.scan(lambda c, k: (step(c, k), None), carry, k0 + jnp.arange(n))
+        return carry
+
+    # segments shorter than a recording interval (a loss on the last state, say) are
+    # rematerialised inside it; longer ones are groups of recordings (below)
+    inner = (checkpoint_every if checkpoint_every is not None and checkpoint_every < save_every
+             else None)
+
     def record(carry, k0):
-        if save_every == 1:
-            carry = step(carry, k0)
+        if inner is None:
+            carry = steps(carry, k0, save_every)
         else:
-            carry, _ = jax.lax.scan(lambda c, k: (step(c, k), None), carry,
-                                    k0 + jnp.arange(save_every))
+            segment = jax.checkpoint(lambda c, k: (steps(c, k, inner), None),
+                                     prevent_cse=False)
+            carry, _ = jax.lax.scan(segment, carry, k0 + inner * jnp.arange(save_every // inner))
         return carry, state_of(carry)
 
     n_rec = n_steps // save_every
-    per_group = n_rec if checkpoint_every is None else checkpoint_every // save_every
+    per_group = (n_rec if checkpoint_every is None or inner is not None
+                 else checkpoint_every // save_every)
 
     def group(carry, g):
         return jax.lax.scan(record, carry, (g * per_group + jnp.arange(per_group)) * save_every)
 
-    if checkpoint_every is not None:
+    if checkpoint_every is not None and inner is None:
         group = jax.checkpoint(group, prevent_cse=False)
     carry, traj = jax.lax.scan(group, carry0, jnp.arange(n_rec // per_group))
     traj = jax.tree.map(lambda a: a.reshape((n_rec,) + a.shape[2:]), traj)
