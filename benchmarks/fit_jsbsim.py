@@ -122,9 +122,8 @@ BOUND_FACTOR = 5.0
 #: ``--yasim-engine``: YASim's piston engine at the c172p's rated speed (its Lycoming
 #: O-320's 2700 rpm), and the bounds of its fitted closed-throttle manifold-pressure
 #: fraction; below 0 the torque vanishes at a throttle above closed, as JSBSim's engine
-#: does (its friction and pumping losses, docs/jsbsim-derivatives.md). Below 0 is outside
-#: the engine's valid range (its saved config does not load): a diagnostic of what the
-#: data ask of the throttle law, not a model to keep.
+#: does (its friction and pumping losses, docs/jsbsim-derivatives.md): a law outside
+#: YASim's range (docs/model.md, 4.16), which flightjax evaluates and loads.
 YASIM_ENGINE_RPM, MIN_THROTTLE_BOUNDS = 2700.0, (-0.9, 0.9)
 #: Iterations per fit (and per refit after holding a parameter at its prior) and the
 #: relative tolerance of the convergence test (the loss's and the step's stall).

@@ -403,6 +403,23 @@ def work_gradient(batch, horizons, ratio_horizon, save_every, big_batch=None):
             print(f"  gradient n={n_steps} K={K}: temp {row['grad_temp_bytes'] / 1e6:.1f} MB"
                   + (f", ratio {row['ratio']:.2f}" if "ratio" in row else ""),
                   file=sys.stderr, flush=True)
+    # the rollout's own memory: a loss on the last state only (the output-error loss above
+    # also keeps the trajectory it reads, n / save_every states, linear in the horizon)
+    out["last_rows"] = []
+    for n_steps in horizons:
+        K_sqrt = 2 ** round(math.log2(math.sqrt(n_steps)))
+        for K in (None, K_sqrt):
+            def last(scale, n_steps=n_steps, K=K):
+                a = eqx.tree_at(lambda a: (a.surfaces.c0, a.surfaces.cz), ac,
+                                (ac.surfaces.c0 * scale[0], ac.surfaces.cz * scale[1]))
+                traj = fj.simulate_batch(a, s0, DT, n_steps, tr.controls, save_every=n_steps,
+                                         checkpoint_every=K)
+                return jnp.mean(traj.p_w[:, -1] ** 2) + jnp.mean(traj.v_w[:, -1] ** 2)
+
+            grad = jax.jit(jax.value_and_grad(last)).lower(x0).compile()
+            out["last_rows"].append({"n_steps": n_steps, "checkpoint_every": K,
+                                     "grad_temp_bytes": int(
+                                         grad.memory_analysis().temp_size_in_bytes)})
     # the same ratio for a larger batch (no remat): does the ratio come from launch overhead?
     if big_batch:
         ac, tr, s0 = _setup(big_batch)
@@ -800,7 +817,23 @@ def _report(res):
     w("")
     w("Memory is XLA's temporary-buffer size of the compiled program "
       "(`compiled.memory_analysis().temp_size_in_bytes`), which is what grows with the "
-      "horizon; with K = 2^round(log2(sqrt(n))) it grows like n/K + K.")
+      "horizon; with K = 2^round(log2(sqrt(n))) it grows like n/K + K. The output-error "
+      "loss also keeps the trajectory it reads (n / "
+      f"{gr['save_every']} states of every aircraft, linear in the horizon by its "
+      "definition); the rollout's own memory is that of a loss on the last state "
+      "(`save_every=n`, the segments inside the interval), gradient temp in MB:")
+    w("")
+    last = {}
+    for r in gr.get("last_rows", []):
+        last.setdefault(r["n_steps"], {})[r["checkpoint_every"]] = r["grad_temp_bytes"]
+    if last:
+        w("| steps | " + " | ".join(str(n) for n in sorted(last)) + " |")
+        w("|---|" + "---:|" * len(last))
+        w("| no segments | " + " | ".join(f"{last[n][None] / 1e6:.2f}" for n in sorted(last))
+          + " |")
+        seg = {n: max(k for k in last[n] if k) for n in last}
+        w("| K ~ sqrt(n) | " + " | ".join(f"{last[n][seg[n]] / 1e6:.2f} (K {seg[n]})"
+                                          for n in sorted(last)) + " |")
     w("")
     ft = res["fit"]
     w("## Fits")
@@ -857,6 +890,9 @@ def _report(res):
     ns = sorted(mem)
     gsq = [mem[n][max(k for k in mem[n] if k)]["grad_temp_bytes"] for n in ns]
     gfull = [mem[n][None]["grad_temp_bytes"] for n in ns]
+    last = {}
+    for r in gr.get("last_rows", []):
+        last.setdefault(r["n_steps"], {})[r["checkpoint_every"]] = r["grad_temp_bytes"]
     fwd_compile = max(r["compile_s"] for r in fw["rows"])
     grad_compile = max(r["grad_compile_s"] for r in gr["rows"])
 
@@ -886,7 +922,19 @@ def _report(res):
                     met(achieved / nominal >= 0.15)))
     growth = gsq[-1] / gsq[0]
     horizon = ns[-1] / ns[0]
-    targets.append(("gradient memory", f"grows <= sqrt(horizon) (x{horizon ** 0.5:.0f} over "
+    if last:  # the rollout's own memory (a loss on the last state)
+        ln = sorted(last)
+        lsq = [max(v for k, v in last[n].items() if k) for n in ln]
+        lgrowth, lhorizon = lsq[-1] / lsq[0], ln[-1] / ln[0]
+        targets.append(("gradient memory, loss on the last state",
+                        f"grows <= sqrt(horizon) (x{lhorizon ** 0.5:.0f} over "
+                        f"{ln[0]}..{ln[-1]} steps)",
+                        f"x{lgrowth:.2f} with K~sqrt(n) "
+                        f"(x{last[ln[-1]][None] / last[ln[0]][None]:.1f} without)",
+                        met(lgrowth <= 1.05 * lhorizon ** 0.5)))
+    targets.append(("gradient memory, output-error loss (keeps its n/"
+                    f"{gr['save_every']} recorded states)",
+                    f"grows <= sqrt(horizon) (x{horizon ** 0.5:.0f} over "
                     f"{ns[0]}..{ns[-1]} steps)",
                     f"x{growth:.2f} with K~sqrt(n) (x{gfull[-1] / gfull[0]:.1f} without)",
                     met(growth <= 1.05 * horizon ** 0.5)))

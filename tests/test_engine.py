@@ -276,6 +276,30 @@ def test_yasim_piston_rules():
         t.rho_rated, p_star / (287.1 * 288.11 * (p_star / 101325.0) ** (2 / 7)), rtol=1e-14)
 
 
+def test_yasim_piston_min_throttle_below_zero_is_a_dead_band():
+    """``min_throttle < 0`` (a fitted law, not YASim's range): no manifold pressure, so
+    nothing burnt, up to the throttle -m / (1 - m); full throttle as at any m; finite
+    gradients in the band and above it. ``min_throttle >= 1`` is refused."""
+    air = _air(1000.0)
+    low = YasimPistonEngine(200 * HP, 2700 * RPM, min_throttle=-0.5)
+    plain = YASIM_PISTONS["plain"]()
+    friction = float(shaft_torque(low, EngineControls(1.0, 1.0, magnetos=0.0), 250.0, air))
+    assert friction < 0  # what a windmilling engine that burns nothing costs
+    for thr in (0.0, 0.3):  # m = -0.5 - 0.008 turbo: the band ends at throttle 0.34
+        assert float(shaft_torque(low, EngineControls(thr, 1.0), 250.0, air)) == friction
+    np.testing.assert_allclose(shaft_torque(low, EngineControls(1.0, 1.0), 250.0, air),
+                               shaft_torque(plain, EngineControls(1.0, 1.0), 250.0, air),
+                               rtol=1e-12)
+    assert float(shaft_torque(low, EngineControls(0.6, 1.0), 250.0, air)) > 0
+    for thr in (0.2, 0.7):
+        check_grads(lambda m, t: shaft_torque(
+            YasimPistonEngine(200 * HP, 2700 * RPM, min_throttle=m), EngineControls(t, 1.0),
+            250.0, air), (jnp.asarray(-0.5), jnp.asarray(thr)), order=1, modes=("fwd", "rev"),
+            eps=1e-6)
+    with pytest.raises(InputError, match=r"min_throttle: must be < 1\.0"):
+        YasimPistonEngine(200 * HP, 2700 * RPM, min_throttle=1.0)
+
+
 @pytest.mark.parametrize("kind", ["piston", "turbo", "turbine", "electric"])
 def test_yasim_engines_check_grads(kind):
     air = (1.0, 85000.0, 275.0)

@@ -61,9 +61,10 @@ _ENGINES = {
 
 #: (lo, hi) of the offset-fitted coefficients whose loaders accept only a range (the
 #: others are unbounded): a fit keeps them inside it, so that the fitted aircraft's saved
-#: config loads. An open end (``idle_fraction < 1``) is held 1e-9 inside.
+#: config loads. An open end (``idle_fraction < 1``, YASim's ``min_throttle < 1``) is held
+#: 1e-9 inside.
 _VALID = {"slipstream": (0.0, np.inf), "friction": (0.0, np.inf),
-          "idle_fraction": (-np.inf, 1.0 - 1e-9), "min_throttle": (0.0, 1.0)}
+          "idle_fraction": (-np.inf, 1.0 - 1e-9), "min_throttle": (-np.inf, 1.0 - 1e-9)}
 
 
 @dataclass(frozen=True)

@@ -293,8 +293,8 @@ SCHEMA: dict[str, list[Field]] = {
         F("power", "float", REQUIRED, "W", "Rated power (eng-power).", "positive"),
         F("omega_rated", "float", REQUIRED, "rad/s", "Rated engine speed (eng-rpm).",
           "positive"),
-        F("min_throttle", "float", 0.1, "", "Manifold-pressure fraction at closed throttle.",
-          "fraction"),
+        F("min_throttle", "float", 0.1, "", "Manifold-pressure fraction at closed throttle "
+          "(below 0: no torque up to the throttle -m / (1 - m)).", "below1"),
         F("turbo_mul", "float", OMIT, "", "Boost pressure ratio at rated speed; default 1 "
           "(none).", "positive"),
         F("wastegate_mp", "float", OMIT, "Pa", "Wastegate manifold-pressure limit; default "

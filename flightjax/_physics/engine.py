@@ -209,7 +209,8 @@ class YasimPistonEngine(eqx.Module):
 
     - `power`: () W, rated power ``P_r`` (``eng-power``).
     - `omega_rated`: () rad/s, rated engine speed ``omega_r`` (``eng-rpm``).
-    - `min_throttle`: () manifold-pressure fraction at closed throttle (``min-throttle``).
+    - `min_throttle`: () manifold-pressure fraction at closed throttle (``min-throttle``),
+      < 1; below 0 the engine gives no torque up to the throttle ``-m / (1 - m)``.
     - `turbo_mul`: () boost pressure ratio at rated speed (``turbo-mul``; 1 = none).
     - `wastegate_mp`: () Pa, the wastegate's manifold-pressure limit (``wastegate-mp``).
     - `rho_rated`: () kg/m^3, the manifold density at which the engine makes ``P_r``
@@ -242,7 +243,7 @@ class YasimPistonEngine(eqx.Module):
                             ("min_throttle", min_throttle), ("turbo_lag", turbo_lag),
                             ("supercharger", float(bool(supercharger)))],
                      positive=("power", "omega_rated", "turbo_lag"))
-        v.require_range(f"{name}.min_throttle", f["min_throttle"], 0.0, 1.0)
+        v.require_below(f"{name}.min_throttle", f["min_throttle"], 1.0)
         if turbo_mul is None:
             turbo = v.as_array(f"{name}.turbo_mul", 1.0, ())
             gate = v.as_array(f"{name}.wastegate_mp", _NO_WASTEGATE, ())
