@@ -154,6 +154,13 @@ def free_stream_controls_model(folder) -> pathlib.Path:
     return path
 
 
+def without_throttle(manoeuvre):
+    """`manoeuvre` with its throttle steps left out (``--no-throttle-steps``: the throttle
+    held at trim, a diagnostic of how much of the error the throttle response makes)."""
+    return mn.Manoeuvre(tuple(i for i in manoeuvre.inputs if i.channel != "throttle"),
+                        manoeuvre.stop_alpha_rad)
+
+
 def record(conditions, seconds):
     return [fj.jsbsim.record(MODEL[0], m, seconds=seconds, airspeed_mps=v, altitude_m=h)
             for v, h, _, m in conditions]
@@ -309,7 +316,13 @@ def main() -> int:
                     help="fly a copy of JSBSim's c172p whose elevator and rudder moments "
                     "do not see the propeller's slipstream (a diagnostic; "
                     "free_stream_controls_model)")
+    ap.add_argument("--no-throttle-steps", action="store_true",
+                    help="leave the throttle steps out of every manoeuvre (a diagnostic)")
     args = ap.parse_args()
+    if args.no_throttle_steps:
+        TRAIN[:] = [(v, h, f"{n}, no throttle", without_throttle(m)) for v, h, n, m in TRAIN]
+        HELD_OUT[:] = [(v, h, f"{n}, no throttle", without_throttle(m))
+                       for v, h, n, m in HELD_OUT]
     if args.jsbsim_free_stream_controls:
         MODEL[0] = str(free_stream_controls_model(tempfile.mkdtemp(prefix="fit-jsbsim-")))
     groups = list(GROUPS[:2] if args.quick else GROUPS)
@@ -332,6 +345,7 @@ def main() -> int:
                      f"got {e!r}")
     variant = [name for name, on in (("jsbsim-free-stream-controls",
                                       args.jsbsim_free_stream_controls),
+                                     ("no-throttle-steps", args.no_throttle_steps),
                                      ("no-slipstream", args.no_slipstream),
                                      ("jsbsim-mass", args.jsbsim_mass),
                                      ("yasim-engine", args.yasim_engine)) if on]
@@ -391,6 +405,7 @@ def main() -> int:
              f"`python benchmarks/fit_jsbsim.py{' --quick' if args.quick else ''}"
              f"{f' --segment {segment:g}' if segment != SEGMENT else ''}"
              f"{' --jsbsim-free-stream-controls' if args.jsbsim_free_stream_controls else ''}"
+             f"{' --no-throttle-steps' if args.no_throttle_steps else ''}"
              f"{' --no-slipstream' if args.no_slipstream else ''}"
              f"{' --jsbsim-mass' if args.jsbsim_mass else ''}"
              f"{' --yasim-engine' if args.yasim_engine else ''}"
