@@ -56,6 +56,12 @@ def test_parameter_space_names_patterns_and_transforms(c172):
     assert float(moved.propellers.J0[0]) > 0  # log space keeps it positive
     others = np.array([i for i in range(ac.n_surfaces) if i not in seg])
     np.testing.assert_array_equal(moved.surfaces.c0[others], ac.surfaces.c0[others])
+    hub = ParameterSpace(ac, ["prop.position_b[2]"])  # the thrust line, an offset in m
+    assert hub.transforms == ["offset"]
+    moved_hub = hub.apply(jnp.array([0.25]))
+    np.testing.assert_allclose(moved_hub.propellers.position_b[0],
+                               ac.propellers.position_b[0] + jnp.array([0.0, 0.0, 0.25]),
+                               rtol=0, atol=1e-15)
     eta = ParameterSpace(ac, ["prop.eta_c"]).apply(jnp.array([30.0]))
     assert 0 < float(eta.propellers.eta_c[0]) < 1  # logit keeps it in (0, 1)
     bounded = ParameterSpace(ac, [Param("prop.J0", bounds=(0.3, 0.33))])

@@ -1,7 +1,8 @@
 """Choosing which coefficients of an :class:`Aircraft` to fit, by name pattern.
 
 Every scalar coefficient has a name: ``<surface>.<field>[k]`` (``wing[2].left.c0``,
-``htail[0].right.stall_peak[1]``), ``<propeller>.<field>`` (``prop.J0``),
+``htail[0].right.stall_peak[1]``), ``<propeller>.<field>`` (``prop.J0``; the hub's
+``prop.position_b[k]``, m: the thrust line),
 ``<propeller>.engine.<field>``, ``<mass>.mass`` and ``<mass>.position[k]``; a surface off
 the centreline also has ``<surface>.dihedral`` (rad), the angle its normal is tilted
 inboard about the body x axis (docs/model.md, equation 3.17). A pattern
@@ -44,7 +45,7 @@ _SURFACE = {"c0": "log", "cz": "log", "cz0": "offset", "stall_alpha": "log",
             "stall_width": "log", "stall_peak": "log", "control_gain": "log",
             "position_b": "offset", "slipstream": "offset", "rate_factor": "log"}
 _PROPELLER = {"J0": "log", "F0": "log", "eta_c": "logit", "radius": "log",
-              "inertia": "log", "governor_gain": "log"}
+              "inertia": "log", "governor_gain": "log", "position_b": "offset"}
 _ENGINE = {"power_sl": "log", "omega_stall": "log", "idle_fraction": "offset",
            "friction": "offset"}
 # by engine class (docs/model.md, section 4.7): YASim's engines' coefficients
