@@ -24,6 +24,11 @@ def test_readme_example_runs():
         "assert float(g[gear]) < 0  # more gear drag (a pure drag surface), lower altitude\n"
         "assert trajs.p_w.shape == (1024, 501, 3) and np.all(np.isfinite(trajs.p_w))\n"
         "np.testing.assert_allclose(fast.p_w, trajs.p_w, rtol=1e-4, atol=1e-2)\n"
+        "assert g_fleet.shape == (1024,) and np.all(np.isfinite(g_fleet))\n"
+        # the directional derivative along every scale, against a central difference
+        # (float32: the rounding of the sum is ~1e-3 m, the step's curvature error ~1e-4)
+        "fd = (fleet_altitude(scales + 1e-2) - fleet_altitude(scales - 1e-2)) / 2e-2\n"
+        "np.testing.assert_allclose(float(g_fleet.sum()), float(fd), rtol=1e-2)\n"
         "print('ok')\n"
     )
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
