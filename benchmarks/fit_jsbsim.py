@@ -130,27 +130,44 @@ YASIM_ENGINE_RPM, MIN_THROTTLE_BOUNDS = 2700.0, (-0.9, 0.9)
 STEPS, TOL = 60, 1e-5
 
 
-#: The JSBSim model flown: c172p, or (``--jsbsim-free-stream-controls``) a copy of it
-#: written by :func:`free_stream_controls_model`.
+#: The JSBSim model flown: c172p, or (``--jsbsim-free-stream-controls``, ``--jsbsim-drop``)
+#: a copy of it written by :func:`jsbsim_copy`.
 MODEL = ["c172p"]
 
 
-def free_stream_controls_model(folder) -> pathlib.Path:
-    """JSBSim's c172p with its elevator and rudder moments (``Cmde``, ``Cndr``, the only
-    terms that use the propeller's induced dynamic pressure ``qbar-induced-psf``) at the
-    free stream's dynamic pressure, as a model file in `folder`: a diagnostic of how much
-    of the fit's error the slipstream on the control surfaces makes (flightjax's
-    slipstream term acts on a whole surface, not on its deflection alone)."""
+def jsbsim_copy(folder, *, free_stream_controls=False, drop=()) -> pathlib.Path:
+    """JSBSim's c172p, modified, as a model file in `folder` (a diagnostic: take a term out
+    of the reference and see how much of the fit's error goes with it).
+
+    - `free_stream_controls`: the elevator and rudder moments (``Cmde``, ``Cndr``, the
+      only terms that use the propeller's induced dynamic pressure ``qbar-induced-psf``)
+      at the free stream's dynamic pressure (flightjax's slipstream term acts on a whole
+      surface, not on its deflection alone).
+    - `drop`: names of aerodynamic coefficients left out (``"Cmadot"``: the pitching
+      moment of the angle-of-attack rate, the wing's downwash reaching the tail late, which
+      YASim's model has no term for).
+    """
     import jsbsim
 
     text = (pathlib.Path(jsbsim.__file__).parent / "aircraft" / "c172p" / "c172p.xml"
             ).read_text()
-    uses = "<property>aero/function/qbar-induced-psf</property>"
-    if text.count(uses) != 2:
-        raise RuntimeError(f"c172p.xml of JSBSim {jsbsim.__version__}: expected the induced "
-                           f"dynamic pressure in two terms, found {text.count(uses)}")
-    path = pathlib.Path(folder) / "c172p-free-stream-controls.xml"
-    path.write_text(text.replace(uses, "<property>aero/qbar-psf</property>"))
+    where = f"c172p.xml of JSBSim {jsbsim.__version__}"
+    if free_stream_controls:
+        uses = "<property>aero/function/qbar-induced-psf</property>"
+        if text.count(uses) != 2:
+            raise RuntimeError(f"{where}: expected the induced dynamic pressure in two "
+                               f"terms, found {text.count(uses)}")
+        text = text.replace(uses, "<property>aero/qbar-psf</property>")
+    for name in drop:
+        block = re.search(rf'[ \t]*<function name="aero/coefficient/{re.escape(name)}">'
+                          r".*?</function>\n", text, re.S)
+        if block is None or "<function" in block.group(0)[1:].split(">", 1)[1]:
+            raise RuntimeError(f"{where}: no plain coefficient {name!r}")
+        text = text.replace(block.group(0), "")
+    tag = "-".join((["free-stream-controls"] if free_stream_controls else [])
+                   + [f"no-{n}" for n in drop]) or "copy"
+    path = pathlib.Path(folder) / f"c172p-{tag}.xml"
+    path.write_text(text)
     return path
 
 
@@ -314,8 +331,10 @@ def main() -> int:
                     "extension; writes out/fit-jsbsim-no-slipstream.md, not the docs)")
     ap.add_argument("--jsbsim-free-stream-controls", action="store_true",
                     help="fly a copy of JSBSim's c172p whose elevator and rudder moments "
-                    "do not see the propeller's slipstream (a diagnostic; "
-                    "free_stream_controls_model)")
+                    "do not see the propeller's slipstream (a diagnostic; jsbsim_copy)")
+    ap.add_argument("--jsbsim-drop", action="append", default=[], metavar="COEFFICIENT",
+                    help="fly a copy of JSBSim's c172p without this aerodynamic coefficient "
+                    "(e.g. Cmadot; a diagnostic; repeatable)")
     ap.add_argument("--no-throttle-steps", action="store_true",
                     help="leave the throttle steps out of every manoeuvre (a diagnostic)")
     args = ap.parse_args()
@@ -323,8 +342,10 @@ def main() -> int:
         TRAIN[:] = [(v, h, f"{n}, no throttle", without_throttle(m)) for v, h, n, m in TRAIN]
         HELD_OUT[:] = [(v, h, f"{n}, no throttle", without_throttle(m))
                        for v, h, n, m in HELD_OUT]
-    if args.jsbsim_free_stream_controls:
-        MODEL[0] = str(free_stream_controls_model(tempfile.mkdtemp(prefix="fit-jsbsim-")))
+    if args.jsbsim_free_stream_controls or args.jsbsim_drop:
+        MODEL[0] = str(jsbsim_copy(tempfile.mkdtemp(prefix="fit-jsbsim-"),
+                                   free_stream_controls=args.jsbsim_free_stream_controls,
+                                   drop=args.jsbsim_drop))
     groups = list(GROUPS[:2] if args.quick else GROUPS)
     if args.no_slipstream:
         groups = [(name, [p for p in pats if not p.endswith(".slipstream")])
@@ -345,6 +366,7 @@ def main() -> int:
                      f"got {e!r}")
     variant = [name for name, on in (("jsbsim-free-stream-controls",
                                       args.jsbsim_free_stream_controls),
+                                     *((f"jsbsim-no-{n}", True) for n in args.jsbsim_drop),
                                      ("no-throttle-steps", args.no_throttle_steps),
                                      ("no-slipstream", args.no_slipstream),
                                      ("jsbsim-mass", args.jsbsim_mass),
@@ -405,6 +427,7 @@ def main() -> int:
              f"`python benchmarks/fit_jsbsim.py{' --quick' if args.quick else ''}"
              f"{f' --segment {segment:g}' if segment != SEGMENT else ''}"
              f"{' --jsbsim-free-stream-controls' if args.jsbsim_free_stream_controls else ''}"
+             f"{''.join(f' --jsbsim-drop {n}' for n in args.jsbsim_drop)}"
              f"{' --no-throttle-steps' if args.no_throttle_steps else ''}"
              f"{' --no-slipstream' if args.no_slipstream else ''}"
              f"{' --jsbsim-mass' if args.jsbsim_mass else ''}"

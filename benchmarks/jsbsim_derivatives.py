@@ -241,14 +241,18 @@ def findings(rows, models, coeff, ref_condition) -> list[str]:
         "pressure and the engine speed, less friction and pumping losses) | an engine law "
         "with torque rather than power set by the throttle and an offset for the losses: "
         "YASim's piston engine (constant torque, equation 4.17) with its closed-throttle "
-        "manifold pressure fitted below 0 (outside its valid range: a diagnostic) fits "
+        "manifold pressure fitted below 0 (a dead band of the throttle) fits "
         "the training flights far better and predicts the held-out ones worse "
-        "(`--yasim-engine`; docs/identification.md, \"Variants\") |",
+        "(`--yasim-engine`; docs/identification.md, \"Variants\"); so does the config's "
+        "engine with its idle fraction below 0 |",
         f"| pitching moment per unit throttle `M_dt` | {r['M_dt']:.2f} | the slipstream "
         "extension (docs/model.md, section 3.10) washes the whole tail; its coefficient "
         "sits at its bound | JSBSim scales only the elevator's moment with the "
         "slipstream's dynamic pressure: a slipstream factor on the control deflection's "
-        "lift alone; not built |",
+        "lift alone; not built. With JSBSim's controls in the free stream (a modified "
+        "copy, `fit_jsbsim.py --jsbsim-free-stream-controls`) the fitted model's pitch "
+        "balances at JSBSim's trims, and the held-out errors move little (docs/"
+        "identification.md, \"Two terms taken out of JSBSim\") |",
         f"| the spiral: stable at {len(rows) - js_div} of {len(rows)} conditions | "
         f"divergent at {fit_div} of {len(rows)} | follows from `L_v`, `L_r`, `N_v`, `N_r` "
         "| the dihedral above |",
