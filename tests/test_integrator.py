@@ -34,14 +34,18 @@ def test_rk4_generic_pytree_order_on_oscillator(step):
 
 def test_looped_stages_equal_the_unrolled_step_and_their_gradients():
     """rk4_step_looped evaluates rk4_step's operations in the same order: equal to
-    rounding, in value and in both AD modes (with and without per-stage remat)."""
-    def f(y):
-        return {"a": jnp.sin(y["b"]) * y["a"], "b": y["a"] ** 2 - jnp.tanh(y["b"])}
+    rounding, in value and in both AD modes (with and without per-stage remat, and with
+    remat keeping a named intermediate)."""
+    from jax.ad_checkpoint import checkpoint_name
+
+    def f(y):  # a named intermediate, kept by the remat with saved_names
+        s = checkpoint_name(jnp.sin(y["b"]), "s")
+        return {"a": s * y["a"], "b": y["a"] ** 2 - jnp.tanh(y["b"])}
 
     y = {"a": jnp.array([0.3, -1.2, 2.0]), "b": jnp.array([1.0, 0.5, -0.7])}
     ref = fj.rk4_step(f, y, 0.1)
-    for remat in (False, True):
-        step = functools.partial(rk4_step_looped, remat=remat)
+    for remat, names in ((False, ()), (True, ()), (True, ("s",))):
+        step = functools.partial(rk4_step_looped, remat=remat, saved_names=names)
         got = step(f, y, 0.1)
         for k in y:
             # an eager step against a compiled loop (which may fuse y + a k into an FMA):

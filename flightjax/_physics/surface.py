@@ -33,6 +33,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.ad_checkpoint import checkpoint_name
 
 from .. import _validation as val
 from .controls import SURFACE_CHANNELS
@@ -47,6 +48,14 @@ __all__ = ["Surface", "YASIM_TERMS", "SurfaceCoefficients", "SurfaceFrames", "pr
 
 #: Order of the control inputs that ``Surface.control_gain`` multiplies.
 CONTROL_CHANNELS = SURFACE_CHANNELS
+
+#: The name (``jax.ad_checkpoint.checkpoint_name``) of the surfaces' air velocities in the
+#: surface frames, ``u`` ``(3, n, *L)``: the value that a rematerialised RK4 stage keeps
+#: (:func:`flightjax._rollout.integrator.rk4_step_looped`), so that the reverse pass does
+#: not recompute it inside the surface law's transposed kernels (docs/performance.md).
+AIR_VELOCITY = "surface_air_velocity"
+#: ... and of their six summed loads (force and moment about the CG), ``(6, *L)``.
+LOADS = "surface_loads"
 
 # Airfoil defaults (YASim's Wing::newSurface): 12 deg stall both ways in forward flow,
 # 2 deg wide, peak 1.5; reverse-flow stalls "unmeasurable junk": 0.2267 rad (13 deg), sharp.
@@ -778,6 +787,7 @@ def surface_air_loads(s: SurfaceCoefficients, fr: SurfaceFrames, v_air, omega, r
             Kw = jnp.concatenate([Kw, W], axis=1)
         w = jnp.stack([jnp.broadcast_to(x, lanes) for x in rows])
         u = jnp.einsum("jks,k...->js...", Kw, w)                  # (3, n, *L)
+        u = checkpoint_name(u, AIR_VELOCITY)
     else:
         e, m = fr.e, fr.m
         if washed:  # the slipstream's body velocity at each surface (3.15), (3, n, *L)
@@ -791,6 +801,7 @@ def surface_air_loads(s: SurfaceCoefficients, fr: SurfaceFrames, v_air, omega, r
             - k_rate * (m[j][0] * omega[0] + m[j][1] * omega[1] + m[j][2] * omega[2])
             + ((e[j][0] * d[0] + e[j][1] * d[1] + e[j][2] * d[2]) if washed else 0.0)
             for j in range(3)]), one)
+        u = checkpoint_name(u, AIR_VELOCITY)
     F, moment = surface_force_s(s, u, rho, act, speed_of_sound)
     if K is not None:
         G = jnp.einsum("jks,js...->k...", K, F)
@@ -799,7 +810,7 @@ def surface_air_loads(s: SurfaceCoefficients, fr: SurfaceFrames, v_air, omega, r
         G = jnp.stack([jnp.reshape(total(sum(M[j][i] * F[j] for j in range(3))), lanes)
                        for M in (e, m) for i in range(3)])
     # the six loads materialised together: one kernel, not one per component
-    G = keep(jnp.reshape(G, (6,) + lanes), one)
+    G = checkpoint_name(keep(jnp.reshape(G, (6,) + lanes), one), LOADS)
     tau = (G[3], G[4], G[5])
     if moment is not None:  # the surfaces' own pitching moments, about their span axes
         e_y = fr.e[1]

@@ -36,7 +36,7 @@ def rk4_step(f: Callable, y, dt):
     return _axpy(dt, incr, y)
 
 
-def rk4_step_looped(f: Callable, y, dt, *, remat: bool = False):
+def rk4_step_looped(f: Callable, y, dt, *, remat: bool = False, saved_names=()):
     """:func:`rk4_step` with the four stages as one ``lax.scan`` over the stage index.
 
     The derivative `f` is traced and compiled once instead of four times: a quarter of
@@ -50,7 +50,9 @@ def rk4_step_looped(f: Callable, y, dt, *, remat: bool = False):
 
     **Arguments:** as :func:`rk4_step`; `remat`: rematerialise each stage under reverse
     mode (``jax.checkpoint``): the backward pass keeps the stage inputs, not every
-    intermediate of `f`.
+    intermediate of `f`; `saved_names`: with `remat`, the intermediates of `f` named
+    with ``jax.ad_checkpoint.checkpoint_name`` that the backward pass keeps as well
+    (``save_only_these_names``) instead of recomputing them.
 
     **Returns:** ``y(t + dt)``.
     """
@@ -59,7 +61,9 @@ def rk4_step_looped(f: Callable, y, dt, *, remat: bool = False):
     dt = jnp.asarray(dt, dtype)
     half = 0.5 * dt
     if remat:
-        f = jax.checkpoint(f, prevent_cse=False)
+        policy = (jax.checkpoint_policies.save_only_these_names(*saved_names)
+                  if saved_names else None)
+        f = jax.checkpoint(f, prevent_cse=False, policy=policy)
 
     def stage(carry, _):
         i, k_prev, acc = carry

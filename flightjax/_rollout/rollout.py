@@ -21,6 +21,7 @@ from .._physics import derivative as dk
 from .._physics.control_map import CHANNELS
 from .._physics.layout import keep
 from .._physics.state import State
+from .._physics.surface import AIR_VELOCITY, LOADS
 from .health import Envelope, SimStatus, masked
 from .integrator import rk4_step, rk4_step_looped
 
@@ -118,8 +119,13 @@ def rollout(prep: dk.Prepared, y0: State, dt, ctrl, wind, *, n_lanes: int, n_ste
         # for one aircraft under vmap (jax.grad of vmap(simulate), 64 x 1024 steps) the
         # reverse pass stored every stage's intermediates, and with the stage inputs only
         # it compiled in 16 s instead of 25 s and ran 1.26 s instead of 1.29 s (best of 10,
-        # medians 1.63 and 1.90; in-process A/B, 2026-12-17)
-        return dk.renormalize(rk4_step_looped(f, y, dt, remat=True))
+        # medians 1.63 and 1.90; in-process A/B, 2026-12-17). The surfaces' air velocities
+        # and loads are kept too: recomputed, they were fused into the surface law's
+        # transposed kernels (docs/performance.md, "The gradient's largest kernels"); kept,
+        # the gradient of 64 x 1024 steps ran 1.57 times faster, with 4.5 times the
+        # temporary memory (in-process A/B, 2026-12-24)
+        return dk.renormalize(rk4_step_looped(f, y, dt, remat=True,
+                                              saved_names=(AIR_VELOCITY, LOADS)))
 
     args = (prep, ctrl, wind, dt)
     if envelope is None:
