@@ -135,7 +135,15 @@ STEPS, TOL = 60, 1e-5
 MODEL = ["c172p"]
 
 
-def jsbsim_copy(folder, *, free_stream_controls=False, drop=()) -> pathlib.Path:
+#: ``--jsbsim-symmetric-controls``: c172p's control travels (deg, nose-up or left-roll
+#: command first) and the symmetric ones of the same total travel that replace them
+SYMMETRIC_TRAVEL = {"Elevator Control": ((-28, 23), 25.5),
+                    "Left Aileron Control": ((-20, 15), 17.5),
+                    "Right Aileron Control": ((-20, 15), 17.5)}
+
+
+def jsbsim_copy(folder, *, free_stream_controls=False, drop=(),
+                symmetric_controls=False) -> pathlib.Path:
     """JSBSim's c172p, modified, as a model file in `folder` (a diagnostic: take a term out
     of the reference and see how much of the fit's error goes with it).
 
@@ -146,6 +154,9 @@ def jsbsim_copy(folder, *, free_stream_controls=False, drop=()) -> pathlib.Path:
     - `drop`: names of aerodynamic coefficients left out (``"Cmadot"``: the pitching
       moment of the angle-of-attack rate, the wing's downwash reaching the tail late, which
       YASim's model has no term for).
+    - `symmetric_controls`: the elevator's and the ailerons' travel made symmetric
+      (:data:`SYMMETRIC_TRAVEL`): JSBSim maps a command of -1..0 and 0..1 to different
+      angles, a kink that flightjax's linear control gain cannot represent.
     """
     import jsbsim
 
@@ -158,6 +169,16 @@ def jsbsim_copy(folder, *, free_stream_controls=False, drop=()) -> pathlib.Path:
             raise RuntimeError(f"{where}: expected the induced dynamic pressure in two "
                                f"terms, found {text.count(uses)}")
         text = text.replace(uses, "<property>aero/qbar-psf</property>")
+    if symmetric_controls:
+        for block_name, ((lo, hi), half) in SYMMETRIC_TRAVEL.items():
+            m = re.search(rf'<aerosurface_scale name="{block_name}">.*?</aerosurface_scale>',
+                          text, re.S)
+            old_range = f"<min>{lo}</min>"
+            if m is None or old_range not in m.group(0) or f"<max>{hi}</max>" not in m.group(0):
+                raise RuntimeError(f"{where}: no {block_name!r} with travel {lo}..{hi} deg")
+            text = text.replace(m.group(0), m.group(0).replace(
+                old_range, f"<min>{-half}</min>").replace(f"<max>{hi}</max>",
+                                                           f"<max>{half}</max>"))
     for name in drop:
         block = re.search(rf'[ \t]*<function name="aero/coefficient/{re.escape(name)}">'
                           r".*?</function>\n", text, re.S)
@@ -165,6 +186,7 @@ def jsbsim_copy(folder, *, free_stream_controls=False, drop=()) -> pathlib.Path:
             raise RuntimeError(f"{where}: no plain coefficient {name!r}")
         text = text.replace(block.group(0), "")
     tag = "-".join((["free-stream-controls"] if free_stream_controls else [])
+                   + (["symmetric-controls"] if symmetric_controls else [])
                    + [f"no-{n}" for n in drop]) or "copy"
     path = pathlib.Path(folder) / f"c172p-{tag}.xml"
     path.write_text(text)
@@ -332,6 +354,9 @@ def main() -> int:
     ap.add_argument("--jsbsim-free-stream-controls", action="store_true",
                     help="fly a copy of JSBSim's c172p whose elevator and rudder moments "
                     "do not see the propeller's slipstream (a diagnostic; jsbsim_copy)")
+    ap.add_argument("--jsbsim-symmetric-controls", action="store_true",
+                    help="fly a copy of JSBSim's c172p whose elevator and aileron travel "
+                    "is symmetric (a diagnostic; jsbsim_copy)")
     ap.add_argument("--jsbsim-drop", action="append", default=[], metavar="COEFFICIENT",
                     help="fly a copy of JSBSim's c172p without this aerodynamic coefficient "
                     "(e.g. Cmadot; a diagnostic; repeatable)")
@@ -342,10 +367,11 @@ def main() -> int:
         TRAIN[:] = [(v, h, f"{n}, no throttle", without_throttle(m)) for v, h, n, m in TRAIN]
         HELD_OUT[:] = [(v, h, f"{n}, no throttle", without_throttle(m))
                        for v, h, n, m in HELD_OUT]
-    if args.jsbsim_free_stream_controls or args.jsbsim_drop:
+    if args.jsbsim_free_stream_controls or args.jsbsim_drop or args.jsbsim_symmetric_controls:
         MODEL[0] = str(jsbsim_copy(tempfile.mkdtemp(prefix="fit-jsbsim-"),
                                    free_stream_controls=args.jsbsim_free_stream_controls,
-                                   drop=args.jsbsim_drop))
+                                   drop=args.jsbsim_drop,
+                                   symmetric_controls=args.jsbsim_symmetric_controls))
     groups = list(GROUPS[:2] if args.quick else GROUPS)
     if args.no_slipstream:
         groups = [(name, [p for p in pats if not p.endswith(".slipstream")])
@@ -366,6 +392,8 @@ def main() -> int:
                      f"got {e!r}")
     variant = [name for name, on in (("jsbsim-free-stream-controls",
                                       args.jsbsim_free_stream_controls),
+                                     ("jsbsim-symmetric-controls",
+                                      args.jsbsim_symmetric_controls),
                                      *((f"jsbsim-no-{n}", True) for n in args.jsbsim_drop),
                                      ("no-throttle-steps", args.no_throttle_steps),
                                      ("no-slipstream", args.no_slipstream),
@@ -427,6 +455,7 @@ def main() -> int:
              f"`python benchmarks/fit_jsbsim.py{' --quick' if args.quick else ''}"
              f"{f' --segment {segment:g}' if segment != SEGMENT else ''}"
              f"{' --jsbsim-free-stream-controls' if args.jsbsim_free_stream_controls else ''}"
+             f"{' --jsbsim-symmetric-controls' if args.jsbsim_symmetric_controls else ''}"
              f"{''.join(f' --jsbsim-drop {n}' for n in args.jsbsim_drop)}"
              f"{' --no-throttle-steps' if args.no_throttle_steps else ''}"
              f"{' --no-slipstream' if args.no_slipstream else ''}"
