@@ -252,7 +252,7 @@ def findings(rows, models, coeff, ref_condition) -> list[str]:
         "lift alone; not built. With JSBSim's controls in the free stream (a modified "
         "copy, `fit_jsbsim.py --jsbsim-free-stream-controls`) the fitted model's pitch "
         "balances at JSBSim's trims, and the held-out errors move little (docs/"
-        "identification.md, \"Two terms taken out of JSBSim\") |",
+        "identification.md, \"Terms taken out of JSBSim\") |",
         f"| the spiral: stable at {len(rows) - js_div} of {len(rows)} conditions | "
         f"divergent at {fit_div} of {len(rows)} | follows from `L_v`, `L_r`, `N_v`, `N_r` "
         "| the dihedral above |",
