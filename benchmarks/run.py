@@ -680,6 +680,9 @@ def _report(res):
     mem = {}
     for r in gr["rows"]:
         mem.setdefault(r["n_steps"], {})[r["checkpoint_every"]] = r
+    last = {}  # the last-state loss's gradient memory: {n_steps: {K: bytes}}
+    for r in gr.get("last_rows", []):
+        last.setdefault(r["n_steps"], {})[r["checkpoint_every"]] = r["grad_temp_bytes"]
     one, two = dev
     speedup = two["steps_per_s"] / one["steps_per_s"]
     lines = []
@@ -823,9 +826,6 @@ def _report(res):
       "definition); the rollout's own memory is that of a loss on the last state "
       "(`save_every=n`, the segments inside the interval), gradient temp in MB:")
     w("")
-    last = {}
-    for r in gr.get("last_rows", []):
-        last.setdefault(r["n_steps"], {})[r["checkpoint_every"]] = r["grad_temp_bytes"]
     if last:
         w("| steps | " + " | ".join(str(n) for n in sorted(last)) + " |")
         w("|---|" + "---:|" * len(last))
@@ -890,9 +890,6 @@ def _report(res):
     ns = sorted(mem)
     gsq = [mem[n][max(k for k in mem[n] if k)]["grad_temp_bytes"] for n in ns]
     gfull = [mem[n][None]["grad_temp_bytes"] for n in ns]
-    last = {}
-    for r in gr.get("last_rows", []):
-        last.setdefault(r["n_steps"], {})[r["checkpoint_every"]] = r["grad_temp_bytes"]
     fwd_compile = max(r["compile_s"] for r in fw["rows"])
     grad_compile = max(r["grad_compile_s"] for r in gr["rows"])
 

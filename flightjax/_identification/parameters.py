@@ -320,14 +320,16 @@ class ParameterSpace:
         nominal = self.nominal_values
         for i, p in enumerate(self.params):
             tr = self.transforms[i]
-            valid = self._valid_offsets(i) if tr == "offset" else None
-            if valid is not None:
-                lo[i], hi[i] = valid
+            valid = self._valid_range(i) if tr == "offset" else None
+            if valid is not None:  # every member of the group inside the range
+                v_lo, v_hi = valid
+                nom = np.array([_value(self.aircraft, *self._lookup[n])
+                                for n in self.members[i]])
+                lo[i], hi[i] = float(np.max(v_lo - nom)), float(np.min(v_hi - nom))
             if p.bounds is None:
                 continue
             a, b = p.bounds
             if valid is not None:
-                v_lo, v_hi = _VALID[self._lookup[self.members[i][0]][0][-1]]
                 if min(a, b) < v_lo or max(a, b) > v_hi:
                     raise InputError(
                         f"fit: bounds {p.bounds} of {p.pattern!r} reach outside the values "
@@ -344,15 +346,10 @@ class ParameterSpace:
                 lo[i], hi[i] = max(lo[i], a - nominal[i]), min(hi[i], b - nominal[i])
         return lo, hi
 
-    def _valid_offsets(self, i):
-        """``(lo, hi)`` of offset parameter `i`'s theta that keep every member inside its
-        valid range (:data:`_VALID`), or None when the coefficient has none."""
-        field = self._lookup[self.members[i][0]][0][-1]
-        if field not in _VALID:
-            return None
-        v_lo, v_hi = _VALID[field]
-        nom = np.array([_value(self.aircraft, *self._lookup[n]) for n in self.members[i]])
-        return float(np.max(v_lo - nom)), float(np.min(v_hi - nom))
+    def _valid_range(self, i):
+        """``(lo, hi)``: the values parameter `i`'s coefficient can take (:data:`_VALID`),
+        or None when any value loads."""
+        return _VALID.get(self._lookup[self.members[i][0]][0][-1])
 
     def clip(self, theta):
         """Project `theta` into the parameters' bounds (on the values)."""
