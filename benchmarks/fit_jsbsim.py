@@ -200,6 +200,23 @@ def without_throttle(manoeuvre):
                         manoeuvre.stop_alpha_rad)
 
 
+def lag_throttle(flight, tau):
+    """`flight` with its throttle passed through a first-order lag of time constant `tau`
+    (s), settled at the first sample (``--throttle-lag``: JSBSim's piston engine lags its
+    manifold pressure by 1 s, ``ManifoldPressureLag`` of FGPiston, which flightjax's
+    engine laws do not). Exact for the throttle held over each sample interval; each
+    interval's value is the lag's mean over it, which the rollout then holds."""
+    if tau <= 0:
+        return flight
+    t, u = np.asarray(flight.t), np.asarray(flight.throttle, dtype=float)
+    out, s = np.empty_like(u), u[0]
+    for k, h in enumerate(np.diff(t, append=t[-1] + (t[-1] - t[-2]))):
+        x = h / tau
+        out[k] = u[k] + (s - u[k]) * (-np.expm1(-x) / x)
+        s = u[k] + (s - u[k]) * np.exp(-x)
+    return flight.replace(throttle=out)
+
+
 def record(conditions, seconds):
     return [fj.jsbsim.record(MODEL[0], m, seconds=seconds, airspeed_mps=v, altitude_m=h)
             for v, h, _, m in conditions]
@@ -360,6 +377,10 @@ def main() -> int:
     ap.add_argument("--jsbsim-drop", action="append", default=[], metavar="COEFFICIENT",
                     help="fly a copy of JSBSim's c172p without this aerodynamic coefficient "
                     "(e.g. Cmadot; a diagnostic; repeatable)")
+    ap.add_argument("--throttle-lag", type=float, default=0.0, metavar="SECONDS",
+                    help="pass every recorded throttle through a first-order lag of this "
+                    "time constant before fitting and predicting (a diagnostic: JSBSim's "
+                    "engine lags its manifold pressure by 1 s)")
     ap.add_argument("--no-throttle-steps", action="store_true",
                     help="leave the throttle steps out of every manoeuvre (a diagnostic)")
     args = ap.parse_args()
@@ -396,6 +417,8 @@ def main() -> int:
                                       args.jsbsim_symmetric_controls),
                                      *((f"jsbsim-no-{n}", True) for n in args.jsbsim_drop),
                                      ("no-throttle-steps", args.no_throttle_steps),
+                                     (f"throttle-lag{args.throttle_lag:g}",
+                                      args.throttle_lag > 0),
                                      ("no-slipstream", args.no_slipstream),
                                      ("jsbsim-mass", args.jsbsim_mass),
                                      ("yasim-engine", args.yasim_engine)) if on]
@@ -417,6 +440,8 @@ def main() -> int:
             groups[g] = (groups[g][0], groups[g][1] + [p])
     t0 = time.perf_counter()
     train, held = record(TRAIN, TRAIN_SECONDS), record(HELD_OUT, SECONDS)
+    train = [lag_throttle(f, args.throttle_lag) for f in train]
+    held = [lag_throttle(f, args.throttle_lag) for f in held]
     t_rec = time.perf_counter() - t0
     before = {"train": errors(cfg.aircraft, train), "held": errors(cfg.aircraft, held)}
     aircraft, selected, stages, results = cfg.aircraft, [], [], []
@@ -458,6 +483,7 @@ def main() -> int:
              f"{' --jsbsim-symmetric-controls' if args.jsbsim_symmetric_controls else ''}"
              f"{''.join(f' --jsbsim-drop {n}' for n in args.jsbsim_drop)}"
              f"{' --no-throttle-steps' if args.no_throttle_steps else ''}"
+             f"{f' --throttle-lag {args.throttle_lag:g}' if args.throttle_lag > 0 else ''}"
              f"{' --no-slipstream' if args.no_slipstream else ''}"
              f"{' --jsbsim-mass' if args.jsbsim_mass else ''}"
              f"{' --yasim-engine' if args.yasim_engine else ''}"

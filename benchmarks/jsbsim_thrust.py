@@ -13,6 +13,10 @@ condition both aircraft are trimmed (JSBSim's own trim, ``fj.jsbsim.trim_point``
 each. Then, per speed and altitude, the slopes over the climb angle: thrust per degree
 (weight and drag) and throttle per degree (the engine and propeller), and the
 throttle's change with altitude at a fixed speed and climb angle (the altitude law).
+Last, the transient: a throttle step from the trim at 55 m/s and 1000 m, JSBSim's thrust,
+propeller speed and manifold pressure against the two models' thrust and propeller speed
+(JSBSim's piston engine lags its manifold pressure, by ``ManifoldPressureLag`` = 1 s unless
+the engine file says otherwise; flightjax's engine laws have no such lag).
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ import sys
 import time
 import warnings
 
+import equinox as eqx
 import jax
 
 jax.config.update("jax_enable_x64", True)
@@ -62,6 +67,56 @@ def jsbsim_point(V, h, gamma_deg):
     except fj.jsbsim.JSBSimTrimError:
         return None
     return t["throttle"], t["thrust_n"], t["prop_omega_radps"]
+
+
+#: The throttle steps (from the trim at STEP_CONDITION), the seconds recorded and the
+#: times tabulated; the steps are those of the fit's manoeuvres (benchmarks/fit_jsbsim.py)
+STEPS, STEP_CONDITION, STEP_SECONDS = (0.2, -0.2), (55.0, 1000.0), 5.0
+STEP_TIMES = (0.0, 0.1, 0.25, 0.5, 1.0, 1.5, 2.0, 3.0, 5.0)
+STEP_DT = 1 / 120
+
+
+def jsbsim_step(V, h, delta):
+    """JSBSim c172p trimmed at (`V`, `h`), throttle stepped by `delta` at t = 0: thrust N,
+    propeller speed rad/s and manifold pressure inHg every :data:`STEP_DT`, ``(n + 1, 3)``."""
+    from flightjax._io.jsbsim import LBF, _trimmed_fdm  # the trimmed instance itself
+
+    fdm = _trimmed_fdm("c172p", V, h, STEP_DT, 45.0, 0.0, 0.0)
+    fdm["fcs/throttle-cmd-norm"] = fdm["fcs/throttle-cmd-norm"] + delta
+    rows = []
+    for _ in range(round(STEP_SECONDS / STEP_DT) + 1):
+        rows.append((fdm["propulsion/engine/thrust-lbs"] * LBF,
+                     fdm["propulsion/engine/propeller-rpm"] * math.pi / 30,
+                     fdm["propulsion/engine/map-inhg"]))
+        fdm.run()
+    return np.array(rows)
+
+
+def model_step(ac, V, h, delta):
+    """flightjax's trim of `ac` at (`V`, `h`), throttle stepped by `delta`: thrust N and
+    propeller speed rad/s every :data:`STEP_DT`, ``(n + 1, 2)``."""
+    r = fj.trim(ac, V, h)
+    n = round(STEP_SECONDS / STEP_DT)
+    throttle = r.controls.throttle + delta
+    traj = fj.simulate(ac, r.state, STEP_DT, n,
+                       eqx.tree_at(lambda c: c.throttle, r.controls, jnp.full(n, throttle)))
+    mp = ac.mass_properties()
+
+    def thrust(s):
+        R = fj.rotations.quat_to_matrix(s.q_wb)
+        return fj.propulsion_loads(ac.propellers, ac.engines, s.prop_omega, s.prop_pitch,
+                                   R.T @ (-s.v_w), s.omega_b, mp.cg_b,
+                                   fj.isa(-s.p_w[2]).density, throttle,
+                                   r.controls.prop_speed_target,
+                                   r.controls.prop_feather).thrust[0]
+
+    return np.stack([np.asarray(jax.vmap(thrust)(traj)), np.asarray(traj.prop_omega[:, 0])], 1)
+
+
+def rise_time(thrust):
+    """Seconds until the thrust first reaches 63 % of its change at the end of the step."""
+    frac = (thrust - thrust[0]) / (thrust[-1] - thrust[0])
+    return float(np.argmax(frac >= 1 - math.exp(-1))) * STEP_DT
 
 
 def slope(xs, ys):
@@ -144,6 +199,33 @@ def main(argv=None) -> int:
         ch = [None if a is None or b is None else b - a for a, b in zip(lo, hi, strict=True)]
         L.append(f"| {V:g} | " + " / ".join(fmt(x) for x in lo) + " | "
                  + " / ".join(fmt(x) for x in hi) + " | " + " / ".join(fmt(x) for x in ch) + " |")
+    V, h = STEP_CONDITION
+    L += ["", "## Throttle steps", "",
+          f"From the trim at {V:g} m/s and {h:g} m, the throttle stepped by the fit's "
+          "step sizes at t = 0 and held (the airspeed drifts by a few m/s over the 5 s). "
+          "Thrust [N] and propeller speed [rpm], JSBSim / config / fitted, and JSBSim's "
+          "manifold pressure [inHg]:", ""]
+    summary = []
+    for delta in STEPS:
+        js = jsbsim_step(V, h, delta)
+        ms = {k: model_step(a, V, h, delta) for k, a in acs.items()}
+        L += [f"Step {delta:+g}:", "",
+              "| t [s] | thrust [N] | propeller speed [rpm] | manifold pressure [inHg] |",
+              "|---|---|---|---|"]
+        for t in STEP_TIMES:
+            i = round(t / STEP_DT)
+            L.append(f"| {t:g} | " + " / ".join([fmt(js[i, 0], 4)] + [fmt(ms[k][i, 0], 4)
+                                                 for k in MODELS]) + " | "
+                     + " / ".join([fmt(js[i, 1] * 30 / math.pi, 4)]
+                                  + [fmt(ms[k][i, 1] * 30 / math.pi, 4) for k in MODELS])
+                     + f" | {js[i, 2]:.3g} |")
+        L.append("")
+        summary.append(f"| {delta:+g} | " + " / ".join(
+            fmt(x[-1, 0] - x[0, 0], 4) for x in (js, *ms.values())) + " | " + " / ".join(
+            fmt(rise_time(x[:, 0]), 2) for x in (js, *ms.values())) + " |")
+    L += ["The thrust's change after 5 s and the time to 63 % of it, JSBSim / config / "
+          "fitted:", "", "| step | thrust change at 5 s [N] | rise time [s] |",
+          "|---|---|---|", *summary]
     pathlib.Path(args.out).write_text("\n".join(L) + "\n")
     print(f"wrote {args.out}", file=sys.stderr)
     return 0
