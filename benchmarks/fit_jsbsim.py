@@ -365,6 +365,9 @@ def main() -> int:
     ap.add_argument("--extra", action="append", default=[], metavar="PATTERN=LO:HI[@G]",
                     help="also fit PATTERN, bounded to [LO, HI], with parameter group G "
                     f"(1..{len(GROUPS)}; default 1); repeatable")
+    ap.add_argument("--hold", action="append", default=[], metavar="PATTERN",
+                    help="leave a pattern of the groups out of the fits: the config's value "
+                    "stays (e.g. prop.engine.power_sl, the engine's rated power)")
     ap.add_argument("--no-slipstream", action="store_true",
                     help="leave out the slipstream coefficients (the fits before the "
                     "extension; writes out/fit-jsbsim-no-slipstream.md, not the docs)")
@@ -397,6 +400,10 @@ def main() -> int:
     if args.no_slipstream:
         groups = [(name, [p for p in pats if not p.endswith(".slipstream")])
                   for name, pats in groups]
+    for p in args.hold:
+        if not any(p in pats for _, pats in groups):
+            ap.error(f"--hold: {p!r} is not in the fitted groups")
+        groups = [(name, [q for q in pats if q != p]) for name, pats in groups]
     steps = 10 if args.quick else STEPS
     segment = args.segment
     extra, extra_group = {}, {}
@@ -419,6 +426,7 @@ def main() -> int:
                                      ("no-throttle-steps", args.no_throttle_steps),
                                      (f"throttle-lag{args.throttle_lag:g}",
                                       args.throttle_lag > 0),
+                                     *((f"hold-{p}", True) for p in args.hold),
                                      ("no-slipstream", args.no_slipstream),
                                      ("jsbsim-mass", args.jsbsim_mass),
                                      ("yasim-engine", args.yasim_engine)) if on]
@@ -484,6 +492,7 @@ def main() -> int:
              f"{''.join(f' --jsbsim-drop {n}' for n in args.jsbsim_drop)}"
              f"{' --no-throttle-steps' if args.no_throttle_steps else ''}"
              f"{f' --throttle-lag {args.throttle_lag:g}' if args.throttle_lag > 0 else ''}"
+             f"{''.join(f' --hold {p}' for p in args.hold)}"
              f"{' --no-slipstream' if args.no_slipstream else ''}"
              f"{' --jsbsim-mass' if args.jsbsim_mass else ''}"
              f"{' --yasim-engine' if args.yasim_engine else ''}"

@@ -46,7 +46,9 @@ MODELS = {"config": ROOT / "configs" / "c172.toml",
 
 
 def model_point(ac, V, h, gamma_deg):
-    """(throttle, thrust N, propeller speed rad/s) of flightjax's trim, or None."""
+    """(throttle, thrust N, propeller speed rad/s, shaft power W) of flightjax's trim, or
+    None. The shaft power is the power the propeller absorbs (aerodynamic torque times its
+    speed), which a trim balances with the engine's."""
     try:
         r = fj.trim(ac, V, h, math.radians(gamma_deg))
     except fj.TrimError:
@@ -58,7 +60,8 @@ def model_point(ac, V, h, gamma_deg):
                              R.T @ (-s.v_w), s.omega_b, mp.cg_b,
                              fj.isa(jnp.asarray(h)).density, c.throttle,
                              c.prop_speed_target, c.prop_feather)
-    return float(c.throttle), float(pl.thrust[0]), float(s.prop_omega[0])
+    return (float(c.throttle), float(pl.thrust[0]), float(s.prop_omega[0]),
+            float(pl.prop_torque[0] * s.prop_omega[0]))
 
 
 def jsbsim_point(V, h, gamma_deg):
@@ -66,7 +69,7 @@ def jsbsim_point(V, h, gamma_deg):
         t = fj.jsbsim.trim_point("c172p", V, h, climb_angle_deg=gamma_deg)
     except fj.jsbsim.JSBSimTrimError:
         return None
-    return t["throttle"], t["thrust_n"], t["prop_omega_radps"]
+    return t["throttle"], t["thrust_n"], t["prop_omega_radps"], t["power_w"]
 
 
 #: The throttle steps (from the trim at STEP_CONDITION), the seconds recorded and the
@@ -154,17 +157,21 @@ def main(argv=None) -> int:
          "and climb angle; '-' where a trim fails (not enough power). The thrust a trim "
          "needs is the drag plus `W sin(gamma)`: it compares the drag (and the weight: "
          "JSBSim's c172p is lighter than the config); the throttle that gives it compares "
-         "the engine and propeller.", "",
+         "the engine and propeller; the propeller efficiency (thrust power over shaft power) "
+         "separates those two.", "",
          "| speed [m/s] | altitude [m] | climb [deg] | thrust [N]: "
          + ", ".join(names) + " | throttle: " + ", ".join(names)
-         + " | propeller speed [rpm]: " + ", ".join(names) + " |",
-         "|---|---|---|---|---|---|"]
+         + " | propeller speed [rpm]: " + ", ".join(names)
+         + " | shaft power [kW] | propeller efficiency `T V / P` |",
+         "|---|---|---|---|---|---|---|---|"]
+    scale = {0: 1.0, 1: 1.0, 2: 30 / math.pi, 3: 1e-3}
     for (V, h, g), p in pts.items():
         cols = []
-        for i, digits in ((1, 4), (0, 3), (2, 4)):  # thrust, throttle, speed in rpm
-            cols.append(" / ".join(fmt(None if p[n] is None else
-                                       (p[n][i] * 30 / math.pi if i == 2 else p[n][i]), digits)
+        for i, digits in ((1, 4), (0, 3), (2, 4), (3, 3)):  # thrust, throttle, rpm, kW
+            cols.append(" / ".join(fmt(None if p[n] is None else p[n][i] * scale[i], digits)
                                    for n in names))
+        cols.append(" / ".join(fmt(None if p[n] is None else p[n][1] * V / p[n][3], 3)
+                               for n in names))
         L.append(f"| {V:g} | {h:g} | {g:g} | " + " | ".join(cols) + " |")
     L += ["", "## Slopes", "",
           "Per speed and altitude, least-squares slopes over the climb angles: the thrust "
