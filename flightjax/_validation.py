@@ -172,6 +172,28 @@ def require_orthonormal(name: str, R, atol: float = 1e-6) -> None:
         raise InputError(f"{name}: must be a proper rotation (det = +1), got det = {det:.6g}")
 
 
+def require_unit_vector(name: str, x, atol: float = 1e-6) -> None:
+    """``x`` (3,) has unit norm to ``atol`` (an axis: a thrust line, a rotor axis)."""
+    if not is_concrete(x):
+        return
+    norm = float(np.linalg.norm(np.asarray(x, dtype=float)))
+    if abs(norm - 1.0) > atol:
+        raise InputError(f"{name}: must be a unit vector, got norm {norm:.6g}")
+
+
+def stack_modules(cls, items, what: str, noun: str):
+    """Stack modules of class `cls` into one whose leaves have a leading ``(n,)`` axis;
+    `what` names the list in errors (``"jets"``), `noun` one of its items (``"jet"``).
+    Raises :class:`InputError` for an empty list or an item of another class."""
+    items = list(items)
+    if not items:
+        raise InputError(f"{what}: need at least one {noun} to stack")
+    if not all(isinstance(x, cls) for x in items):
+        kinds = sorted({type(x).__name__ for x in items})
+        raise InputError(f"{what}: all must be {cls.__name__}, got {kinds}")
+    return jax.tree.map(lambda *xs: jnp.stack(xs), *items)
+
+
 def require_unit_quaternion(name: str, q, atol: float = 1e-6) -> None:
     """``q`` (..., 4) has unit norm to ``atol``."""
     if not is_concrete(q):

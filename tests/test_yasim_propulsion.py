@@ -771,6 +771,19 @@ def test_validation_of_yasim_elements():
         Jet(1000.0, n1_idle=60.0, n1_max=50.0)
     with pytest.raises(InputError, match=r"thruster\.axis_b: must be a unit vector"):
         Thruster(100.0, axis_b=(1.0, 1.0, 0.0))
+    with pytest.raises(InputError, match=r"jet\.axis_b: must be a unit vector, got norm 2"):
+        Jet(1000.0, axis_b=(2.0, 0.0, 0.0))
+    a = Propeller(J0=0.5, F0=0.1, radius=0.9, inertia=2.0)
+    for cls, one, what, noun in ((Jet, Jet(1000.0), "jets", "jet"),
+                                 (Thruster, Thruster(100.0), "thrusters", "thruster"),
+                                 (Propeller, a, "propellers", "propeller")):
+        with pytest.raises(InputError, match=f"{what}: need at least one {noun} to stack"):
+            cls.stack([])
+        with pytest.raises(InputError, match=f"{what}: all must be {cls.__name__}, got"):
+            cls.stack([one, PistonEngine(1e5)])
+        assert jax.tree.leaves(cls.stack([one, one]))[0].shape[0] == 2
+    with pytest.raises(InputError, match="propellers: all must share the exponent n"):
+        Propeller.stack([a, Propeller(J0=0.5, F0=0.1, radius=0.9, inertia=2.0, n=4)])
     with pytest.raises(InputError, match="pressure and temperature"):
         propulsion_loads(None, None, None, None, jnp.zeros(3), jnp.zeros(3), jnp.zeros(3), 1.0,
                          1.0, 0.0, 0.0, jets=Jet.stack([Jet(1000.0)]))

@@ -18,7 +18,6 @@ from typing import Any, NamedTuple
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from .. import _validation as v
 from .atmosphere import YASIM_R_AIR, Air
@@ -111,10 +110,7 @@ class Jet(eqx.Module):
             raise v.InputError(f"{name}.epr: must be > 1, got {float(f['epr'])!r}")
         self.position_b = v.as_array(f"{name}.position_b", position_b, (3,))
         axis = v.as_array(f"{name}.axis_b", axis_b, (3,))
-        if v.is_concrete(axis):
-            norm = float(np.linalg.norm(np.asarray(axis)))
-            if abs(norm - 1.0) > 1e-6:
-                raise v.InputError(f"{name}.axis_b: must be a unit vector, got norm {norm:.6g}")
+        v.require_unit_vector(f"{name}.axis_b", axis)
         self.axis_b = axis
         for key, val in f.items():
             setattr(self, key, val)
@@ -122,13 +118,7 @@ class Jet(eqx.Module):
     @staticmethod
     def stack(jets) -> Jet:
         """Stack jets into one whose leaves have a leading (n_jets,) axis."""
-        jets = list(jets)
-        if not jets:
-            raise v.InputError("jets: need at least one jet to stack")
-        if not all(isinstance(j, Jet) for j in jets):
-            kinds = sorted({type(j).__name__ for j in jets})
-            raise v.InputError(f"jets: all must be Jet, got {kinds}")
-        return jax.tree.map(lambda *xs: jnp.stack(xs), *jets)
+        return v.stack_modules(Jet, jets, "jets", "jet")
 
 
 def stagnation_air(air: Air, v_axial) -> Air:

@@ -167,10 +167,7 @@ class Propeller(eqx.Module):
                                f"got {float(scal['omega_target'])!r}")
         pos = v.as_array(f"{name}.position_b", position_b, (3,))
         axis = v.as_array(f"{name}.axis_b", axis_b, (3,))
-        if v.is_concrete(axis):
-            norm = float(np.linalg.norm(np.asarray(axis)))
-            if abs(norm - 1.0) > 1e-6:
-                raise v.InputError(f"{name}.axis_b: must be a unit vector, got norm {norm:.6g}")
+        v.require_unit_vector(f"{name}.axis_b", axis)
         if J0_fine is None:
             J0_fine = scal["J0"] / 4.0
         if J0_coarse is None:
@@ -275,18 +272,14 @@ class Propeller(eqx.Module):
     def stack(propellers) -> Propeller:
         """Stack propellers (same `n`) into one whose leaves have a leading (n_props,) axis."""
         propellers = list(propellers)
-        if not propellers:
-            raise v.InputError("propellers: need at least one propeller to stack")
-        if not all(isinstance(p, Propeller) for p in propellers):
-            kinds = sorted({type(p).__name__ for p in propellers})
-            raise v.InputError(f"propellers: all must be Propeller, got {kinds}")
-        ns = {p.n for p in propellers}
-        if len(ns) != 1:
-            raise v.InputError(f"propellers: all must share the exponent n, got {sorted(ns)}")
-        laws = {p.law for p in propellers}
-        if len(laws) != 1:
-            raise v.InputError(f"propellers: all must share the law, got {sorted(laws)}")
-        return jax.tree.map(lambda *xs: jnp.stack(xs), *propellers)
+        if propellers and all(isinstance(p, Propeller) for p in propellers):
+            # static fields: equal, or the leaves cannot be stacked
+            for field, what in (("n", "the exponent n"), ("law", "the law")):
+                values = {getattr(p, field) for p in propellers}
+                if len(values) != 1:
+                    raise v.InputError(f"propellers: all must share {what}, got "
+                                       f"{sorted(values)}")
+        return v.stack_modules(Propeller, propellers, "propellers", "propeller")
 
 
 def propeller_forces(propeller: Propeller, v_axial, omega, density, *, J0=None):

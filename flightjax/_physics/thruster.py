@@ -11,7 +11,6 @@ from __future__ import annotations
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from .. import _validation as v
 
@@ -39,22 +38,13 @@ class Thruster(eqx.Module):
         v.require_nonnegative(f"{name}.thrust", self.thrust)
         self.position_b = v.as_array(f"{name}.position_b", position_b, (3,))
         axis = v.as_array(f"{name}.axis_b", axis_b, (3,))
-        if v.is_concrete(axis):
-            norm = float(np.linalg.norm(np.asarray(axis)))
-            if abs(norm - 1.0) > 1e-6:
-                raise v.InputError(f"{name}.axis_b: must be a unit vector, got norm {norm:.6g}")
+        v.require_unit_vector(f"{name}.axis_b", axis)
         self.axis_b = axis
 
     @staticmethod
     def stack(thrusters) -> Thruster:
         """Stack thrusters into one whose leaves have a leading (n_thrusters,) axis."""
-        thrusters = list(thrusters)
-        if not thrusters:
-            raise v.InputError("thrusters: need at least one thruster to stack")
-        if not all(isinstance(t, Thruster) for t in thrusters):
-            kinds = sorted({type(t).__name__ for t in thrusters})
-            raise v.InputError(f"thrusters: all must be Thruster, got {kinds}")
-        return jax.tree.map(lambda *xs: jnp.stack(xs), *thrusters)
+        return v.stack_modules(Thruster, thrusters, "thrusters", "thruster")
 
 
 def thruster_thrust(thruster: Thruster, throttle):
