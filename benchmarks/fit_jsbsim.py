@@ -16,7 +16,10 @@ each with its own trim), solved by Levenberg-Marquardt until it converges or rea
 its iteration limit (the table says which); a parameter the data cannot determine is held at
 its prior (`fit(unidentifiable="fix")`) and stays there in the later fits. The parameter
 groups are added one at a time, each fit starting from the previous one's result, and the
-held-out error is reported after each.
+held-out error is reported after each. The propeller speed's residuals are weighted at
+20 rad/s, not at the fit's default of 1 rad/s (:data:`WEIGHTS`): flightjax's engine
+cannot follow JSBSim's propeller speed after a throttle step (docs/jsbsim-thrust.md), and
+weighted at its noise the fit made the propeller inefficient to chase it.
 
 The prediction errors are RMS errors of open-loop predictions from the measured state
 with the measured controls (`fj.prediction_error`): over 20 s (each 40 s flight as two
@@ -107,17 +110,18 @@ DIHEDRAL_BOUNDS = (0.0, 0.2)
 RATE_FACTOR_BOUNDS = {"htail": (1.0, 2.0), "wing": (0.3, 1.0)}
 #: The held-out errors and the fitted model's pitch-moment residuals at JSBSim's trim
 #: without the slipstream: this script (``--no-slipstream``, the same fits without the
-#: two slipstream coefficients) at commit 10e71c3, out/fit-jsbsim-no-slipstream.md of
-#: 2026-12-24. Pooled and worst held-out condition, 20 s and 5 s: airspeed m/s, altitude m,
-#: pitch deg, roll deg; dq/dt deg/s^2 and flightjax's trim elevator per condition (TRAIN +
-#: HELD_OUT; None: no trim).
+#: two slipstream coefficients), out/fit-jsbsim-no-slipstream.md of
+#: :data:`WITHOUT_SLIPSTREAM_RUN`. Pooled and worst held-out condition, 20 s and 5 s:
+#: airspeed m/s, altitude m, pitch deg, roll deg; dq/dt deg/s^2 and flightjax's trim
+#: elevator per condition (TRAIN + HELD_OUT; None: no trim).
 WITHOUT_SLIPSTREAM = {
-    "held 20 s": (2.78, 18.7, 2.23, 1.73), "worst 20 s": (4.65, 25.3, 2.53, 2.29),
-    "held 5 s": (0.959, 2.47, 1.18, 0.864), "worst 5 s": (1.28, 4.1, 1.57, 1.07),
-    "dq/dt": (-10.0, -10.9, -9.41, -9.43, -13.3, -9.43, -9.92, -10.5),
-    "dr/dt": (-0.699, -0.901, -1.16, -1.29, -0.609, -0.839, -1.01, -1.22),
-    "elevator": (-0.0154, -0.118, -0.215, None, 0.0671, -0.101, -0.172, None),
+    "held 20 s": (2.85, 18.3, 2.12, 1.66), "worst 20 s": (4.73, 27.3, 2.24, 1.96),
+    "held 5 s": (0.97, 2.56, 1.21, 0.883), "worst 5 s": (1.27, 4.37, 1.52, 1.1),
+    "dq/dt": (-6.5, -10.7, -15.1, -17.7, -7.06, -8.62, -12.5, -16.6),
+    "dr/dt": (-0.79, -1.03, -1.32, -1.47, -0.7, -0.945, -1.15, -1.39),
+    "elevator": (-0.0101, -0.115, -0.214, None, 0.0728, -0.0977, -0.17, None),
 }
+WITHOUT_SLIPSTREAM_RUN = "2026-12-24, the propeller speed weighted at 20 rad/s (WEIGHTS)"
 BOUND_FACTOR = 5.0
 #: ``--yasim-engine``: YASim's piston engine at the c172p's rated speed (its Lycoming
 #: O-320's 2700 rpm), and the bounds of its fitted closed-throttle manifold-pressure
@@ -128,6 +132,15 @@ YASIM_ENGINE_RPM, MIN_THROTTLE_BOUNDS = 2700.0, (-0.9, 0.9)
 #: Iterations per fit (and per refit after holding a parameter at its prior) and the
 #: relative tolerance of the convergence test (the loss's and the step's stall).
 STEPS, TOL = 60, 1e-5
+#: Residual weights of the fits (``fj.fit(weights=)``; the others at their defaults). The
+#: propeller speed at 20 rad/s instead of 1: flightjax's engines answer a throttle step
+#: with a fifth to a half of JSBSim's change of propeller speed, its thrust 3.6-5.7 times sooner
+#: (docs/jsbsim-thrust.md), and at 1 rad/s its residuals were about 40 % of the training loss;
+#: the fit then raised the engine's power to 2.1 times the rated 119 kW and ran the
+#: propeller at an efficiency of 0.57 (JSBSim's c172p: 0.84 at 55 m/s and 1000 m) to make
+#: the speed swing more. At 20 rad/s the same held-out errors, with the power at 1.1 times
+#: the rating and an efficiency of 0.85 (docs/identification.md, 2026-12-24).
+WEIGHTS = {"prop_omega": 20.0}
 
 
 #: The JSBSim model flown: c172p, or (``--jsbsim-free-stream-controls``, ``--jsbsim-drop``)
@@ -316,8 +329,9 @@ def before_after(held, trim_rows, residual_rows, res):
          if n in res.names}
     lines = ["", "## Before/after the slipstream extension", "",
              "The same fits without the two slipstream coefficients (`python "
-             "benchmarks/fit_jsbsim.py --no-slipstream`; the stored figures of commit "
-             "10e71c3, 2026-12-24) and with them (this run; docs/model.md, section 3.10). "
+             f"benchmarks/fit_jsbsim.py --no-slipstream`; the stored figures of "
+             f"{WITHOUT_SLIPSTREAM_RUN}) and with them (this run; docs/model.md, section "
+             "3.10). "
              "Fitted slipstream coefficients: "
              + (", ".join(f"`{n}` = {v:.3g}" for n, v in k.items()) or "none") + ".", "",
              "| held-out error | airspeed [m/s] | altitude [m] | pitch [deg] | roll [deg] |",
@@ -368,6 +382,9 @@ def main() -> int:
     ap.add_argument("--hold", action="append", default=[], metavar="PATTERN",
                     help="leave a pattern of the groups out of the fits: the config's value "
                     "stays (e.g. prop.engine.power_sl, the engine's rated power)")
+    ap.add_argument("--weight", action="append", default=[], metavar="CHANNEL=SIGMA",
+                    help="a residual weight of fj.fit (the channel's standard deviation, "
+                    f"e.g. prop_omega=1 in rad/s; default {WEIGHTS})")
     ap.add_argument("--no-slipstream", action="store_true",
                     help="leave out the slipstream coefficients (the fits before the "
                     "extension; writes out/fit-jsbsim-no-slipstream.md, not the docs)")
@@ -418,6 +435,13 @@ def main() -> int:
         except ValueError:
             ap.error(f"--extra: expected PATTERN=LO:HI[@G] with G in 1..{len(GROUPS)}, "
                      f"got {e!r}")
+    weights = dict(WEIGHTS)
+    for e in args.weight:
+        try:
+            k, v = e.split("=")
+            weights[k] = float(v)
+        except ValueError:
+            ap.error(f"--weight: expected CHANNEL=SIGMA, got {e!r}")
     variant = [name for name, on in (("jsbsim-free-stream-controls",
                                       args.jsbsim_free_stream_controls),
                                      ("jsbsim-symmetric-controls",
@@ -431,6 +455,7 @@ def main() -> int:
                                      ("jsbsim-mass", args.jsbsim_mass),
                                      ("yasim-engine", args.yasim_engine)) if on]
     variant += [f"{p}={lo:g}:{hi:g}@{extra_group[p] + 1}" for p, (lo, hi) in extra.items()]
+    variant += [f"weight-{k}={v:g}" for k, v in weights.items() if WEIGHTS.get(k) != v]
     official = not args.quick and segment == SEGMENT and not variant
     cfg = fj.load_aircraft(ROOT / "configs" / "c172.toml")
     if args.jsbsim_mass:
@@ -462,6 +487,7 @@ def main() -> int:
             warnings.simplefilter("ignore", fj.IdentifiabilityWarning)
             res = fj.fit(aircraft, train, bounded(cfg.aircraft, selected, extra), dt=DT,
                          segment_seconds=segment, steps=steps, tol=TOL,
+                         weights=weights,
                          callback=lambda i, loss, g: print(f"  {name}: iteration {i}: loss "
                                                            f"{loss:.5g}", file=sys.stderr))
         aircraft = res.aircraft
@@ -496,7 +522,8 @@ def main() -> int:
              f"{' --no-slipstream' if args.no_slipstream else ''}"
              f"{' --jsbsim-mass' if args.jsbsim_mass else ''}"
              f"{' --yasim-engine' if args.yasim_engine else ''}"
-             f"{''.join(f' --extra {e}' for e in args.extra)}` (float64; "
+             f"{''.join(f' --extra {e}' for e in args.extra)}"
+             f"{''.join(f' --weight {e}' for e in args.weight)}` (float64; "
              f"recording {t_rec:.0f} s, fits {t_fit:.0f} s on 2 cores).", "",
              doc[2].replace("\n", " "), "", doc[3].replace("\n", " "), "",
              "## Held-out prediction error against the goal", ""]

@@ -81,8 +81,9 @@ STEP_DT = 1 / 120
 
 def jsbsim_step(V, h, delta):
     """JSBSim c172p trimmed at (`V`, `h`), throttle stepped by `delta` at t = 0: thrust N,
-    propeller speed rad/s and manifold pressure inHg every :data:`STEP_DT`, ``(n + 1, 3)``."""
-    from flightjax._io.jsbsim import LBF, _trimmed_fdm  # the trimmed instance itself
+    propeller speed rad/s, manifold pressure inHg and shaft power W every :data:`STEP_DT`,
+    ``(n + 1, 4)``."""
+    from flightjax._io.jsbsim import HP, LBF, _trimmed_fdm  # the trimmed instance itself
 
     fdm = _trimmed_fdm("c172p", V, h, STEP_DT, 45.0, 0.0, 0.0)
     fdm["fcs/throttle-cmd-norm"] = fdm["fcs/throttle-cmd-norm"] + delta
@@ -90,7 +91,8 @@ def jsbsim_step(V, h, delta):
     for _ in range(round(STEP_SECONDS / STEP_DT) + 1):
         rows.append((fdm["propulsion/engine/thrust-lbs"] * LBF,
                      fdm["propulsion/engine/propeller-rpm"] * math.pi / 30,
-                     fdm["propulsion/engine/map-inhg"]))
+                     fdm["propulsion/engine/map-inhg"],
+                     fdm["propulsion/engine/power-hp"] * HP))
         fdm.run()
     return np.array(rows)
 
@@ -211,21 +213,21 @@ def main(argv=None) -> int:
           f"From the trim at {V:g} m/s and {h:g} m, the throttle stepped by the fit's "
           "step sizes at t = 0 and held (the airspeed drifts by a few m/s over the 5 s). "
           "Thrust [N] and propeller speed [rpm], JSBSim / config / fitted, and JSBSim's "
-          "manifold pressure [inHg]:", ""]
+          "manifold pressure [inHg] and shaft power [kW]:", ""]
     summary = []
     for delta in STEPS:
         js = jsbsim_step(V, h, delta)
         ms = {k: model_step(a, V, h, delta) for k, a in acs.items()}
         L += [f"Step {delta:+g}:", "",
-              "| t [s] | thrust [N] | propeller speed [rpm] | manifold pressure [inHg] |",
-              "|---|---|---|---|"]
+              "| t [s] | thrust [N] | propeller speed [rpm] | manifold pressure [inHg] "
+              "| JSBSim's shaft power [kW] |", "|---|---|---|---|---|"]
         for t in STEP_TIMES:
             i = round(t / STEP_DT)
             L.append(f"| {t:g} | " + " / ".join([fmt(js[i, 0], 4)] + [fmt(ms[k][i, 0], 4)
                                                  for k in MODELS]) + " | "
                      + " / ".join([fmt(js[i, 1] * 30 / math.pi, 4)]
                                   + [fmt(ms[k][i, 1] * 30 / math.pi, 4) for k in MODELS])
-                     + f" | {js[i, 2]:.3g} |")
+                     + f" | {js[i, 2]:.3g} | {js[i, 3] / 1e3:.3g} |")
         L.append("")
         summary.append(f"| {delta:+g} | " + " / ".join(
             fmt(x[-1, 0] - x[0, 0], 4) for x in (js, *ms.values())) + " | " + " / ".join(
