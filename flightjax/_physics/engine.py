@@ -67,13 +67,11 @@ _GAGG_FERRAR = 7.55
 
 def _stack(cls, engines):
     engines = list(engines)
-    if not engines:
-        raise v.InputError("engines: need at least one engine to stack")
     kinds = sorted({type(e).__name__ for e in engines})
-    if kinds != [cls.__name__]:
+    if engines and kinds != [cls.__name__]:
         raise v.InputError("engines: all propellers of an aircraft use the same engine "
                            f"class, got {kinds}")
-    return jax.tree.map(lambda *xs: jnp.stack(xs), *engines)
+    return v.stack_modules(cls, engines, "engines", "engine")
 
 
 class PistonEngine(eqx.Module):
