@@ -45,6 +45,16 @@ MODELS = {"config": ROOT / "configs" / "c172.toml",
           "fitted": ROOT / "docs" / "c172-fitted-to-jsbsim.toml"}
 
 
+def propulsion_at(ac, s, controls, throttle):
+    """``fj.propulsion_loads`` of `ac` in state `s` (still air, the density at its
+    altitude) with `controls`' propeller settings and `throttle`."""
+    R = fj.rotations.quat_to_matrix(s.q_wb)
+    return fj.propulsion_loads(ac.propellers, ac.engines, s.prop_omega, s.prop_pitch,
+                               R.T @ (-s.v_w), s.omega_b, ac.mass_properties().cg_b,
+                               fj.isa(-s.p_w[2]).density, throttle,
+                               controls.prop_speed_target, controls.prop_feather)
+
+
 def model_point(ac, V, h, gamma_deg):
     """(throttle, thrust N, propeller speed rad/s, shaft power W) of flightjax's trim, or
     None. The shaft power is the power the propeller absorbs (aerodynamic torque times its
@@ -54,12 +64,7 @@ def model_point(ac, V, h, gamma_deg):
     except fj.TrimError:
         return None
     s, c = r.state, r.controls
-    mp = ac.mass_properties()
-    R = fj.rotations.quat_to_matrix(s.q_wb)
-    pl = fj.propulsion_loads(ac.propellers, ac.engines, s.prop_omega, s.prop_pitch,
-                             R.T @ (-s.v_w), s.omega_b, mp.cg_b,
-                             fj.isa(jnp.asarray(h)).density, c.throttle,
-                             c.prop_speed_target, c.prop_feather)
+    pl = propulsion_at(ac, s, c, c.throttle)
     return (float(c.throttle), float(pl.thrust[0]), float(s.prop_omega[0]),
             float(pl.prop_torque[0] * s.prop_omega[0]))
 
@@ -105,17 +110,8 @@ def model_step(ac, V, h, delta):
     throttle = r.controls.throttle + delta
     traj = fj.simulate(ac, r.state, STEP_DT, n,
                        eqx.tree_at(lambda c: c.throttle, r.controls, jnp.full(n, throttle)))
-    mp = ac.mass_properties()
-
-    def thrust(s):
-        R = fj.rotations.quat_to_matrix(s.q_wb)
-        return fj.propulsion_loads(ac.propellers, ac.engines, s.prop_omega, s.prop_pitch,
-                                   R.T @ (-s.v_w), s.omega_b, mp.cg_b,
-                                   fj.isa(-s.p_w[2]).density, throttle,
-                                   r.controls.prop_speed_target,
-                                   r.controls.prop_feather).thrust[0]
-
-    return np.stack([np.asarray(jax.vmap(thrust)(traj)), np.asarray(traj.prop_omega[:, 0])], 1)
+    thrust = jax.vmap(lambda s: propulsion_at(ac, s, r.controls, throttle).thrust[0])(traj)
+    return np.stack([np.asarray(thrust), np.asarray(traj.prop_omega[:, 0])], 1)
 
 
 def rise_time(thrust):
