@@ -35,6 +35,7 @@ import dataclasses
 import datetime
 import pathlib
 import re
+import shlex
 import sys
 import tempfile
 import time
@@ -511,19 +512,7 @@ def main() -> int:
     doc = __doc__.strip().split("\n\n")
     lines = ["# Fitting the C172-like config to JSBSim c172p flights at several conditions", "",
              f"Measured {datetime.date.today().isoformat()} with "
-             f"`python benchmarks/fit_jsbsim.py{' --quick' if args.quick else ''}"
-             f"{f' --segment {segment:g}' if segment != SEGMENT else ''}"
-             f"{' --jsbsim-free-stream-controls' if args.jsbsim_free_stream_controls else ''}"
-             f"{' --jsbsim-symmetric-controls' if args.jsbsim_symmetric_controls else ''}"
-             f"{''.join(f' --jsbsim-drop {n}' for n in args.jsbsim_drop)}"
-             f"{' --no-throttle-steps' if args.no_throttle_steps else ''}"
-             f"{f' --throttle-lag {args.throttle_lag:g}' if args.throttle_lag > 0 else ''}"
-             f"{''.join(f' --hold {p}' for p in args.hold)}"
-             f"{' --no-slipstream' if args.no_slipstream else ''}"
-             f"{' --jsbsim-mass' if args.jsbsim_mass else ''}"
-             f"{' --yasim-engine' if args.yasim_engine else ''}"
-             f"{''.join(f' --extra {e}' for e in args.extra)}"
-             f"{''.join(f' --weight {e}' for e in args.weight)}` (float64; "
+             f"`{shlex.join(['python', 'benchmarks/fit_jsbsim.py', *sys.argv[1:]])}` (float64; "
              f"recording {t_rec:.0f} s, fits {t_fit:.0f} s on 2 cores).", "",
              doc[2].replace("\n", " "), "", doc[3].replace("\n", " "), "",
              "## Held-out prediction error against the goal", ""]
