@@ -1,6 +1,7 @@
 """Parameter identification: selection by pattern, synthetic twins, identifiability,
 gradients of the loss, bad data and diverging fits."""
 
+import dataclasses
 import pathlib
 import warnings
 
@@ -414,6 +415,43 @@ def test_output_error_problem_for_an_aircraft_without_propellers():
                          mn.doublet("elevator", 0.1, 0.5, 1.0), 4.0, 0.02)
     pb = make_problem(cfg.aircraft, d, ["wing*.c0"])
     assert pb.n_segments == 2 and pb.n_local == 12
+
+
+def _glider_with_thrust(thruster_thrust=120.0, jet_thrust=80.0):
+    """The glider config with a thruster and a jet (both on the throttle) added."""
+    ac = fj.load_aircraft(ROOT / "configs" / "glider.toml").aircraft
+    return dataclasses.replace(
+        ac, thrusters=fj.Thruster.stack([fj.Thruster(thruster_thrust,
+                                                     position_b=(1.0, 0.0, 0.1))]),
+        thruster_names=("motor",), jets=fj.Jet.stack([fj.Jet(jet_thrust,
+                                                            position_b=(0.5, 0.0, -0.1))]),
+        jet_names=("jet",)).checked()
+
+
+def test_thrusters_and_jets_are_fitted_coefficients():
+    """A thruster's and a jet's thrust and point of action have names, scale and move, and
+    a fit recovers a thruster's thrust from a noise-free twin flight."""
+    ac = _glider_with_thrust()
+    names = coefficient_names(ac)
+    for n in ("motor.thrust", "motor.position_b[2]", "jet.thrust", "jet.afterburner",
+              "jet.exhaust_speed", "jet.position_b[0]"):
+        assert n in names
+    sp = ParameterSpace(ac, ["motor.thrust", "jet.position_b[2]", "jet.exhaust_speed"])
+    assert sp.transforms == ["log", "offset", "log"]
+    moved = sp.apply(jnp.array([jnp.log(1.5), 0.2, jnp.log(0.5)]))
+    np.testing.assert_allclose(moved.thrusters.thrust, [180.0], rtol=1e-14)
+    np.testing.assert_allclose(moved.jets.position_b[0], [0.5, 0.0, 0.1], atol=1e-15)
+    np.testing.assert_allclose(moved.jets.exhaust_speed, [400.0], rtol=1e-14)
+    np.testing.assert_array_equal(moved.jets.thrust, ac.jets.thrust)
+    truth = _glider_with_thrust(thruster_thrust=150.0)
+    r = fj.trim(ac, 27.0, 1000.0, None)
+    controls = eqx.tree_at(lambda c: c.throttle, r.controls, jnp.asarray(0.6))
+    d = synthetic_flight(truth, r.state, controls, mn.doublet("elevator", 0.1, 0.5, 1.0),
+                         4.0, 0.02, noise={})
+    res = fit(ac, d, ["motor.thrust"], steps=30)
+    # noise-free data: the truth is the minimum; 1e-3 is far above the solver's tolerance
+    # and far below the 25 % the fit starts from
+    assert res.values[0] == pytest.approx(150.0, rel=1e-3)
 
 
 @pytest.mark.slow  # the suite's time (three fits); a fit's correctness: the tests above

@@ -3,7 +3,9 @@
 Every scalar coefficient has a name: ``<surface>.<field>[k]`` (``wing[2].left.c0``,
 ``htail[0].right.stall_peak[1]``), ``<propeller>.<field>`` (``prop.J0``; the hub's
 ``prop.position_b[k]``, m: the thrust line),
-``<propeller>.engine.<field>``, ``<mass>.mass`` and ``<mass>.position[k]``; a surface off
+``<propeller>.engine.<field>``, ``<jet>.<field>`` (``thrust``, ``afterburner``,
+``exhaust_speed``, ``position_b[k]``), ``<thruster>.<field>`` (``thrust``,
+``position_b[k]``), ``<mass>.mass`` and ``<mass>.position[k]``; a surface off
 the centreline also has ``<surface>.dihedral`` (rad), the angle its normal is tilted
 inboard about the body x axis (docs/model.md, equation 3.17). A pattern
 selects names with ``*`` (any text) and ``?`` (one character); everything else, brackets
@@ -46,6 +48,10 @@ _SURFACE = {"c0": "log", "cz": "log", "cz0": "offset", "stall_alpha": "log",
             "position_b": "offset", "slipstream": "offset", "rate_factor": "log"}
 _PROPELLER = {"J0": "log", "F0": "log", "eta_c": "logit", "radius": "log",
               "inertia": "log", "governor_gain": "log", "position_b": "offset"}
+#: YASim's jets and thrusters (docs/model.md, sections 4.8, 4.9): the thrusts and the jet's
+#: exhaust speed scale, the points where they act move
+_JET = {"thrust": "log", "afterburner": "log", "exhaust_speed": "log", "position_b": "offset"}
+_THRUSTER = {"thrust": "log", "position_b": "offset"}
 _ENGINE = {"power_sl": "log", "omega_stall": "log", "idle_fraction": "offset",
            "friction": "offset"}
 # by engine class (docs/model.md, section 4.7): YASim's engines' coefficients
@@ -113,6 +119,10 @@ def _entries(aircraft: Aircraft):
         add("", ("engines",), aircraft.engines,
             [f"{n}.engine" for n in aircraft.propeller_names],
             _ENGINES[type(aircraft.engines).__name__])
+    if aircraft.jets is not None:
+        add("", ("jets",), aircraft.jets, aircraft.jet_names, _JET)
+    if aircraft.thrusters is not None:
+        add("", ("thrusters",), aircraft.thrusters, aircraft.thruster_names, _THRUSTER)
     for i, name in enumerate(aircraft.mass_names):
         out.append((f"{name}.mass", ("masses",), (i,), "log"))
         for k in range(3):
