@@ -183,6 +183,25 @@ def test_noise_is_seeded_and_keeps_quaternions_unit():
         fjs.record(seconds=0.1, noise={"elevator": 0.1})
 
 
+def test_recorded_properties_are_read_with_each_sample():
+    """``properties=``: each value is read with its sample (the specific force JSBSim
+    reports is the recording's accelerometer), in JSBSim's units."""
+    names = ("forces/fbx-total-lbs", "forces/fbz-total-lbs", "inertia/mass-slugs",
+             "propulsion/engine/thrust-lbs")
+    d, values = fjs.record("c172p", mn.throttle_step(0.2, 0.3), seconds=1.0, dt=DT,
+                           properties=names)
+    assert set(values) == set(names) and all(v.shape == (d.n_samples,) for v in values.values())
+    ft = 0.3048
+    np.testing.assert_allclose(values["forces/fbx-total-lbs"] / values["inertia/mass-slugs"]
+                               * ft, d.accel_b[:, 0], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(values["forces/fbz-total-lbs"] / values["inertia/mass-slugs"]
+                               * ft, d.accel_b[:, 2], rtol=1e-12, atol=1e-12)
+    thrust = values["propulsion/engine/thrust-lbs"]
+    assert 150 < thrust[0] < 350 and thrust[-1] > thrust[0] + 20  # the step's thrust
+    with pytest.raises(fj.InputError, match=r"properties: 'no/such-property' is not a prop"):
+        fjs.record("c172p", seconds=0.1, properties=["no/such-property"])
+
+
 def test_errors_and_benchmark_helper(monkeypatch):
     with pytest.raises(fj.InputError, match=r"aircraft: JSBSim has no model 'no_such_plane'"):
         fjs.trim_point("no_such_plane")

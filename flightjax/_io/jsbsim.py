@@ -38,6 +38,7 @@ import pathlib
 import shutil
 import tempfile
 import time
+from collections.abc import Sequence
 
 import jax
 import jax.numpy as jnp
@@ -333,7 +334,8 @@ def _to_flight(samples: list, dt: float, metadata: dict) -> FlightData:
 def record(aircraft: str = "c172p", manoeuvre: Manoeuvre | None = None, seconds: float = 10.0,
            dt: float = 1 / 120, altitude_m: float = 1000.0, airspeed_mps: float = 55.0,
            seed: int | None = None, *, noise: dict | None = None, latitude_deg: float = 45.0,
-           heading_deg: float = 0.0, flaps: float = 0.0) -> FlightData:
+           heading_deg: float = 0.0, flaps: float = 0.0,
+           properties: Sequence[str] = ()) -> FlightData | tuple[FlightData, dict]:
     """Trim JSBSim in straight and level flight, fly a manoeuvre, and record it.
 
     **Arguments:**
@@ -348,20 +350,33 @@ def record(aircraft: str = "c172p", manoeuvre: Manoeuvre | None = None, seconds:
       channel's SI unit (for `q_wb`: rad, applied as a small body rotation), drawn with
       ``numpy.random.default_rng(seed)``; controls and `t` are never noised.
     - `latitude_deg`, `heading_deg`: start point and heading; `flaps`: 0..1 during trim.
+    - `properties`: names of JSBSim properties to record too, each sample read with the
+      flight's (e.g. ``"propulsion/engine/thrust-lbs"``; in JSBSim's units, never noised).
 
     **Returns:** a :class:`flightjax.FlightData` with ``n = round(seconds / dt) + 1``
     samples at ``t = k dt`` (fewer if the manoeuvre's stop condition fired), every channel
     recorded; sample ``k``'s controls drive the step from ``t_k`` to ``t_{k+1}``. Metadata:
     aircraft, source, trim values (``trim_alpha_rad``, ``trim_theta_rad``, ``trim_throttle``,
     ``trim_elevator``, ...), ``origin_altitude_m``, ``gravity_mps2``, the manoeuvre (JSON).
+    With `properties`: ``(flight, values)``, ``values[name]`` an ``(n,)`` float64 array.
     """
     manoeuvre = Manoeuvre() if manoeuvre is None else manoeuvre
     if not isinstance(manoeuvre, Manoeuvre):
         raise InputError(f"manoeuvre: must be a Manoeuvre, got {type(manoeuvre).__name__}")
     if not (isinstance(seconds, int | float) and math.isfinite(seconds) and seconds > 0):
         raise InputError(f"seconds: must be a finite number > 0, got {seconds!r}")
+    properties = [properties] if isinstance(properties, str) else list(properties)
     fdm = _trimmed_fdm(aircraft, airspeed_mps, altitude_m, dt, latitude_deg, 0.0,
                        heading_deg, flaps)
+    for name in properties:
+        try:
+            known = isinstance(name, str) and math.isfinite(float(fdm[name]))
+        except KeyError:
+            known = False
+        if not known:
+            raise InputError(f"properties: {name!r} is not a property of JSBSim's "
+                             f"{os.fspath(aircraft)!r}")
+    values = {name: [] for name in properties}
     trim_cmds = _cmds(fdm)
     trim = _trim_values(trim_cmds)
     n = int(round(seconds / dt)) + 1
@@ -387,6 +402,8 @@ def record(aircraft: str = "c172p", manoeuvre: Manoeuvre | None = None, seconds:
         elif not fdm.run():
             raise RuntimeError(f"JSBSim stopped at t = {fdm['simulation/sim-time-sec']} s")
         samples.append(_sample(fdm, n_props))
+        for name in properties:
+            values[name].append(fdm[name])
         alpha = samples[-1]["air"][1]
         if manoeuvre.stop_alpha_rad is not None and alpha > manoeuvre.stop_alpha_rad:
             stopped = k * dt
@@ -403,7 +420,10 @@ def record(aircraft: str = "c172p", manoeuvre: Manoeuvre | None = None, seconds:
     if stopped is not None:
         metadata["stopped_at_s"] = stopped
     data = _to_flight(samples, dt, metadata)
-    return data if not noise else _add_noise(data, noise, seed)
+    data = data if not noise else _add_noise(data, noise, seed)
+    if not properties:
+        return data
+    return data, {name: np.asarray(v, dtype=np.float64) for name, v in values.items()}
 
 
 def _add_noise(data: FlightData, noise: dict, seed) -> FlightData:
