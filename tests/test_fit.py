@@ -417,6 +417,38 @@ def test_output_error_problem_for_an_aircraft_without_propellers():
     assert pb.n_segments == 2 and pb.n_local == 12
 
 
+def test_yasim_drag_terms_are_fitted_on_a_native_config(c172):
+    """``wing*.induced`` and ``wing*.cx`` (docs/model.md, section 3.8) on the note's law:
+    selecting them turns the extended law on, which at their neutral values gives the same
+    loads to rounding; ``induced`` removes the normal force's drag and keeps the lift."""
+    ac, _ = c172
+    assert not ac.surfaces.extended
+    names = coefficient_names(ac)
+    assert "wing[0].right.induced" in names and "fin[0].cx" in names
+    sp = ParameterSpace(ac, ["wing*.induced", "wing*.cx"])
+    assert sp.transforms == ["offset", "log"] and sp.aircraft.surfaces.extended
+    lo, hi = sp.theta_bounds()
+    assert lo[0] == 0.0 and hi[0] == np.inf  # a share removed: >= 0
+    mp = ac.mass_properties()
+    alpha = np.radians(5.0)
+    state = fj.State.create(p_w=(0.0, 0.0, -1000.0), v_w=(50 * np.cos(alpha), 0.0,
+                                                          50 * np.sin(alpha)),
+                            prop_omega=np.full(ac.n_propellers, 240.0))
+    c = fj.Controls(throttle=0.5)
+
+    def drag_lift(aircraft):
+        f = np.asarray(fj.aircraft_loads(aircraft, mp, state, c, jnp.zeros(3)).force_b)
+        return (-(f[0] * np.cos(alpha) + f[2] * np.sin(alpha)),
+                -f[2] * np.cos(alpha) + f[0] * np.sin(alpha))
+
+    d0, l0 = drag_lift(ac)
+    d1, l1 = drag_lift(sp.apply(sp.initial()))
+    assert d1 == pytest.approx(d0, rel=1e-12) and l1 == pytest.approx(l0, rel=1e-12)
+    d2, l2 = drag_lift(sp.apply(jnp.array([0.5, 0.0])))
+    assert l2 == pytest.approx(l0, rel=1e-9)  # removed along the flow: the lift stays
+    assert d2 < d0 - 100.0  # N: half the wings' normal-force drag at 5 deg is gone
+
+
 def _glider_with_thrust(thruster_thrust=120.0, jet_thrust=80.0):
     """The glider config with a thruster and a jet (both on the throttle) added."""
     ac = fj.load_aircraft(ROOT / "configs" / "glider.toml").aircraft

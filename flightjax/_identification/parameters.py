@@ -22,6 +22,10 @@ positions, dihedral angles) and the slipstream coefficients (``htail*.slipstream
 start at 0; selecting one turns the term on, docs/model.md, section 3.10) additively, and
 ``eta_c`` through a logit (it stays in (0, 1)); the rate factors (``htail*.rate_factor``,
 docs/model.md, section 3.12) as scale factors from 1, selecting one turns their term on.
+Two of YASim's surface terms (docs/model.md, section 3.8) can be fitted on any aircraft:
+``induced``, the share of the normal force's drag that YASim's "induced drag" term removes
+(an offset from 0, kept >= 0), and ``cx``, the chordwise drag's scale (a factor from 1);
+selecting either turns on the extended law, which at their neutral values is the note's.
 A shared dihedral offset turns the left and right panels of a wing by the same angle in
 mirror image (the aircraft stays symmetric).
 """
@@ -45,7 +49,8 @@ __all__ = ["Param", "ParameterSpace", "coefficient_names"]
 # field -> transform; fields not listed cannot be fitted
 _SURFACE = {"c0": "log", "cz": "log", "cz0": "offset", "stall_alpha": "log",
             "stall_width": "log", "stall_peak": "log", "control_gain": "log",
-            "position_b": "offset", "slipstream": "offset", "rate_factor": "log"}
+            "position_b": "offset", "slipstream": "offset", "rate_factor": "log",
+            "induced": "offset", "cx": "log"}
 _PROPELLER = {"J0": "log", "F0": "log", "eta_c": "logit", "radius": "log",
               "inertia": "log", "governor_gain": "log", "position_b": "offset"}
 #: YASim's jets and thrusters (docs/model.md, sections 4.8, 4.9): the thrusts and the jet's
@@ -70,7 +75,7 @@ _ENGINES = {
 #: others are unbounded): a fit keeps them inside it, so that the fitted aircraft's saved
 #: config loads. An open end (``idle_fraction < 1``, YASim's ``min_throttle < 1``) is held
 #: 1e-9 inside.
-_VALID = {"slipstream": (0.0, np.inf), "friction": (0.0, np.inf),
+_VALID = {"slipstream": (0.0, np.inf), "induced": (0.0, np.inf), "friction": (0.0, np.inf),
           "idle_fraction": (-np.inf, 1.0 - 1e-9), "min_throttle": (-np.inf, 1.0 - 1e-9)}
 
 
@@ -222,6 +227,16 @@ class ParameterSpace:
             from .._physics.surface import with_slipstream_term
 
             aircraft = _set(aircraft, ("surfaces",), with_slipstream_term(aircraft.surfaces))
+            self.aircraft = aircraft
+        # YASim's induced-drag factor and chordwise drag scale (section 3.8) are terms of
+        # the extended law: turned on the same way (at the neutral 0 and 1 the extended
+        # law is the note's, term for term)
+        if (aircraft.surfaces is not None and not aircraft.surfaces.extended
+                and any(entries[j][1] in (("surfaces", "induced"), ("surfaces", "cx"))
+                        for j in assign)):
+            from .._physics.surface import with_yasim_terms
+
+            aircraft = _set(aircraft, ("surfaces",), with_yasim_terms(aircraft.surfaces))
             self.aircraft = aircraft
         # the same for the rate factor (section 3.12): at factors of 1 nothing changes
         if (aircraft.surfaces is not None and not aircraft.surfaces.rate_term

@@ -92,6 +92,15 @@ def with_rate_term(surface, on: bool = True):
     return _with_flags(surface, rate_term=on)
 
 
+def with_yasim_terms(surface, on: bool = True):
+    """`surface` (one, a stack or a batch) with YASim's terms evaluated (`on`, the extended
+    law of docs/model.md, equations 3.7-3.12) or not, its leaves unchanged: at the terms'
+    neutral values the extended law is the note's (3.5) to rounding, and a fit or a
+    gradient can move them (`induced`, `cx`). Off is only valid where every term is at its
+    neutral value."""
+    return _with_flags(surface, extended=on)
+
+
 def with_slipstream_term(surface, on: bool = True):
     """`surface` (one, a stack or a batch) with the slipstream term evaluated (`on`) or
     not, its leaves unchanged (docs/model.md, section 3.10): turning it on for a surface
