@@ -202,6 +202,24 @@ def test_recorded_properties_are_read_with_each_sample():
         fjs.record("c172p", seconds=0.1, properties=["no/such-property"])
 
 
+def test_the_world_origin_is_at_sea_level_so_the_model_flies_in_jsbsims_air():
+    """Regression: p_w started at 0, so every fit and prediction of a recording flew at
+    sea level whatever its altitude. Now -p_w[2] is the altitude, and the density that
+    flightjax's atmosphere gives there is JSBSim's (both the 1976 standard atmosphere)."""
+    rho_names = ("atmosphere/rho-slugs_ft3", "position/h-sl-ft")
+    d, p = fjs.record("c172p", mn.doublet("elevator", 0.2, 0.2, 1.0), seconds=2.0,
+                      altitude_m=1500.0, properties=rho_names)
+    ft, slug_ft3 = 0.3048, 515.378818
+    np.testing.assert_allclose(-d.p_w[:, 2], p["position/h-sl-ft"] * ft, atol=0.05)
+    assert d.initial_state().p_w[2] == pytest.approx(-1500.0, abs=0.01)
+    assert float(d.altitude()[0]) == pytest.approx(1500.0, abs=0.01)
+    rho = np.asarray(jax.vmap(lambda h: fj.isa(h).density)(-jnp.asarray(d.p_w[:, 2])))
+    np.testing.assert_allclose(rho, p["atmosphere/rho-slugs_ft3"] * slug_ft3, rtol=2e-4)
+    bad = d.replace(metadata=dict(d.metadata, origin_altitude_m=1500.0))
+    with pytest.raises(fj.InputError, match=r"origin_altitude_m.*sea level"):
+        bad.initial_state()
+
+
 def test_errors_and_benchmark_helper(monkeypatch):
     with pytest.raises(fj.InputError, match=r"aircraft: JSBSim has no model 'no_such_plane'"):
         fjs.trim_point("no_such_plane")

@@ -164,6 +164,12 @@ class FlightData(eqx.Module):
         `omega_b`; works on traced data inside ``jit``).
         """
         self._require("p_w", "v_w", "q_wb", "omega_b", what="initial_state")
+        origin = self.metadata.get("origin_altitude_m", 0.0)
+        if origin != 0:  # a simulation would fly at -p_w[2], the wrong air
+            raise InputError(f"metadata['origin_altitude_m']: p_w's origin is {origin!r} m "
+                             "above sea level, but flightjax's atmosphere reads the "
+                             "altitude as -p_w[2]; shift p_w[:, 2] by -origin_altitude_m "
+                             "and drop the key (docs/data-format.md)")
         if prop_omega is None:
             prop_omega = () if self.prop_omega is None else self.prop_omega[0]
         return State.create(p_w=self.p_w[0], v_w=self.v_w[0], q_wb=self.q_wb[0],

@@ -4,9 +4,12 @@ Needs the JSBSim Python package (``pip install flightjax[jsbsim]``), imported la
 
 Conversions (see ``docs/data-format.md``, section "JSBSim recordings"):
 
-- World frame: the NED frame of the start point, fixed to the Earth (a tangent plane).
-  `p_w` is JSBSim's ECEF position relative to the start, rotated into that frame (so it is
-  independent of `v_w`); `v_w` is JSBSim's Earth-relative ECEF velocity in the same frame.
+- World frame: the NED frame of the start point, fixed to the Earth (a tangent plane),
+  with its origin at sea level under the start (flightjax's atmosphere reads the altitude
+  as ``-p_w[2]``). `p_w` is JSBSim's ECEF position relative to the start, rotated into
+  that frame (so it is independent of `v_w`), less the start's altitude above sea level
+  (``position/h-sl-ft``) in the down axis; `v_w` is JSBSim's Earth-relative ECEF velocity
+  in the same frame.
 - `q_wb`: body (FRD) -> world, ``q(C_w<-e C_e<-n(t)) * quat_from_euler(phi, theta, psi)``:
   JSBSim's Euler angles are relative to the local (geodetic) NED frame under the aircraft,
   which turns away from the start frame by about ``distance / 6400 km``.
@@ -286,6 +289,7 @@ def _sample(fdm, n_props: int) -> dict:
     g = lambda *names: np.array([fdm[n] for n in names], dtype=np.float64)  # noqa: E731
     return {
         "r_e": g(*(f"position/ecef-{a}-ft" for a in "xyz")) * FT,
+        "h_sl": fdm["position/h-sl-ft"] * FT,
         "v_e": g(*(f"velocities/ecef-{a}-fps" for a in "xyz")) * FT,
         "lat": fdm["position/lat-geod-rad"], "lon": fdm["position/long-gc-rad"],
         "euler": g("attitude/phi-rad", "attitude/theta-rad", "attitude/psi-rad"),
@@ -323,8 +327,11 @@ def _to_flight(samples: list, dt: float, metadata: dict) -> FlightData:
     air = stack("air")
     ctl = {c: np.array([s["controls"][c] for s in samples]) for c in samples[0]["controls"]}
     r_e = stack("r_e")
+    # the world origin at sea level under the start: flightjax's atmosphere reads the
+    # altitude as -p_w[2] (docs/model.md, equation 5.1)
+    p_w = (r_e - r_e[0]) @ c_w_e.T - np.array([0.0, 0.0, samples[0]["h_sl"]])
     return FlightData(
-        t=dt * np.arange(len(samples)), p_w=(r_e - r_e[0]) @ c_w_e.T,
+        t=dt * np.arange(len(samples)), p_w=p_w,
         v_w=stack("v_e") @ c_w_e.T, q_wb=q_wb, omega_b=stack("omega_b"),
         prop_omega=stack("prop_omega") if samples[0]["prop_omega"].size else None,
         accel_b=stack("accel_b"), airspeed=air[:, 0], alpha=air[:, 1], beta=air[:, 2],
@@ -357,7 +364,7 @@ def record(aircraft: str = "c172p", manoeuvre: Manoeuvre | None = None, seconds:
     samples at ``t = k dt`` (fewer if the manoeuvre's stop condition fired), every channel
     recorded; sample ``k``'s controls drive the step from ``t_k`` to ``t_{k+1}``. Metadata:
     aircraft, source, trim values (``trim_alpha_rad``, ``trim_theta_rad``, ``trim_throttle``,
-    ``trim_elevator``, ...), ``origin_altitude_m``, ``gravity_mps2``, the manoeuvre (JSON).
+    ``trim_elevator``, ...), ``altitude_m``, ``gravity_mps2``, the manoeuvre (JSON).
     With `properties`: ``(flight, values)``, ``values[name]`` an ``(n,)`` float64 array.
     """
     manoeuvre = Manoeuvre() if manoeuvre is None else manoeuvre
@@ -410,7 +417,7 @@ def record(aircraft: str = "c172p", manoeuvre: Manoeuvre | None = None, seconds:
             break
     metadata = {
         "aircraft": os.fspath(aircraft), "source": f"JSBSim {_jsbsim().__version__}", "dt": dt,
-        "airspeed_mps": airspeed_mps, "origin_altitude_m": altitude_m,
+        "airspeed_mps": airspeed_mps, "altitude_m": altitude_m,
         "latitude_deg": latitude_deg, "heading_deg": heading_deg,
         "trim_alpha_rad": samples[0]["air"][1], "trim_theta_rad": samples[0]["euler"][1],
         **{f"trim_{c}": v for c, v in trim.items()},
