@@ -116,13 +116,14 @@ RATE_FACTOR_BOUNDS = {"htail": (1.0, 2.0), "wing": (0.3, 1.0)}
 #: airspeed m/s, altitude m, pitch deg, roll deg; dq/dt deg/s^2 and flightjax's trim
 #: elevator per condition (TRAIN + HELD_OUT; None: no trim).
 WITHOUT_SLIPSTREAM = {
-    "held 20 s": (2.85, 18.3, 2.12, 1.66), "worst 20 s": (4.73, 27.3, 2.24, 1.96),
-    "held 5 s": (0.97, 2.56, 1.21, 0.883), "worst 5 s": (1.27, 4.37, 1.52, 1.1),
-    "dq/dt": (-6.5, -10.7, -15.1, -17.7, -7.06, -8.62, -12.5, -16.6),
-    "dr/dt": (-0.79, -1.03, -1.32, -1.47, -0.7, -0.945, -1.15, -1.39),
-    "elevator": (-0.0101, -0.115, -0.214, None, 0.0728, -0.0977, -0.17, None),
+    "held 20 s": (1.64, 12.5, 1.91, 1.82), "worst 20 s": (1.95, 15.8, 2.34, 2.25),
+    "held 5 s": (0.866, 1.33, 0.808, 0.867), "worst 5 s": (1.15, 1.61, 1.16, 1.09),
+    "dq/dt": (-19.3, -22.6, -29.2, -31.4, -20.8, -21.8, -25.8, -29.0),
+    "dr/dt": (-0.826, -0.969, -1.39, -1.49, -0.643, -1.03, -1.19, -1.32),
+    "elevator": (-0.0495, -0.148, -0.24, None, 0.0311, -0.132, -0.199, -0.237),
 }
-WITHOUT_SLIPSTREAM_RUN = "2026-12-24, the propeller speed weighted at 20 rad/s (WEIGHTS)"
+WITHOUT_SLIPSTREAM_RUN = ("2026-12-24, after the recorder's altitude fix, the propeller speed "
+                          "weighted at 20 rad/s (WEIGHTS)")
 BOUND_FACTOR = 5.0
 #: ``--yasim-engine``: YASim's piston engine at the c172p's rated speed (its Lycoming
 #: O-320's 2700 rpm), and the bounds of its fitted closed-throttle manifold-pressure
@@ -231,9 +232,59 @@ def lag_throttle(flight, tau):
     return flight.replace(throttle=out)
 
 
-def record(conditions, seconds):
-    return [fj.jsbsim.record(MODEL[0], m, seconds=seconds, airspeed_mps=v, altitude_m=h)
-            for v, h, _, m in conditions]
+#: ``--thrust-from-jsbsim``: the thrust at a "throttle" of 1 of the model's thrusters (N;
+#: above any thrust of JSBSim's c172p in these flights) and JSBSim's properties recorded
+#: for it (its propeller's thrust and rolling moment on the airframe), with their units.
+THRUST_SCALE = 4000.0
+JSBSIM_THRUST, JSBSIM_PROP_ROLL = "propulsion/engine/thrust-lbs", "moments/l-prop-lbsft"
+LBF, LBF_FT = 4.4482216152605, 1.3558179483314004
+
+
+def record(conditions, seconds, thrust_from_jsbsim=False):
+    """JSBSim's flights at `conditions`. `thrust_from_jsbsim`: each flight's throttle is
+    replaced by JSBSim's propeller thrust over :data:`THRUST_SCALE` (its trim metadata
+    too), and its propeller speed dropped: the input of :func:`thrust_oracle`'s model."""
+    if not thrust_from_jsbsim:
+        return [fj.jsbsim.record(MODEL[0], m, seconds=seconds, airspeed_mps=v, altitude_m=h)
+                for v, h, _, m in conditions]
+    out = []
+    for v, h, _, m in conditions:
+        f, p = fj.jsbsim.record(MODEL[0], m, seconds=seconds, airspeed_mps=v, altitude_m=h,
+                                properties=(JSBSIM_THRUST, JSBSIM_PROP_ROLL))
+        frac = p[JSBSIM_THRUST] * LBF / THRUST_SCALE
+        if not 0 <= frac.min() <= frac.max() <= 1:
+            raise RuntimeError(f"JSBSim's thrust at {v:g} m/s, {h:g} m leaves 0.."
+                               f"{THRUST_SCALE:g} N: {frac.min() * THRUST_SCALE:.0f}.."
+                               f"{frac.max() * THRUST_SCALE:.0f} N")
+        md = dict(f.metadata, trim_throttle=float(frac[0]),
+                  jsbsim_trim_throttle=f.metadata["trim_throttle"],
+                  prop_roll_arm_m=float(-p[JSBSIM_PROP_ROLL][0] * LBF_FT
+                                        / (p[JSBSIM_THRUST][0] * LBF)))
+        out.append(f.replace(throttle=frac, prop_omega=None, metadata=md))
+    return out
+
+
+def thrust_oracle(aircraft, roll_arm_m):
+    """`aircraft` with its propeller and engine replaced by thrusters on the throttle
+    (``--thrust-from-jsbsim``, a diagnostic: with JSBSim's own thrust as the input, the
+    fit and the predictions test the rest of the model alone). One thruster of
+    :data:`THRUST_SCALE` at the hub along the propeller's axis (so the recorded throttle,
+    JSBSim's thrust over the scale, gives JSBSim's thrust on the thrust line), and a pair
+    at +-1 m span pushing up and down whose rolling moment is `roll_arm_m` times the
+    thrust: the propeller's torque reaction, proportional to the thrust (its ratio fitted,
+    ``torque*.thrust``; JSBSim's is its torque over its thrust). No slipstream, no
+    gyroscopic moment, no propeller speed."""
+    hub = np.asarray(aircraft.propellers.position_b[0])
+    axis = np.asarray(aircraft.propellers.axis_b[0])
+    pair = roll_arm_m * THRUST_SCALE / 2
+    thrusters = fj.Thruster.stack([
+        fj.Thruster(THRUST_SCALE, position_b=hub, axis_b=axis, name="thrust"),
+        fj.Thruster(pair, position_b=(hub[0], 1.0, hub[2]), axis_b=(0.0, 0.0, -1.0)),
+        fj.Thruster(pair, position_b=(hub[0], -1.0, hub[2]), axis_b=(0.0, 0.0, 1.0))])
+    return dataclasses.replace(aircraft, propellers=None, engines=None, propeller_names=(),
+                               thrusters=thrusters,
+                               thruster_names=("thrust", "torque.right", "torque.left")
+                               ).checked()
 
 
 def errors(aircraft, flights):
@@ -404,6 +455,14 @@ def main() -> int:
                     "engine lags its manifold pressure by 1 s)")
     ap.add_argument("--no-throttle-steps", action="store_true",
                     help="leave the throttle steps out of every manoeuvre (a diagnostic)")
+    ap.add_argument("--method", choices=("output_error", "equation_error"),
+                    default="output_error",
+                    help="the fits' estimator (fj.fit(method=); default output_error); the "
+                    "predictions are open-loop either way")
+    ap.add_argument("--thrust-from-jsbsim", action="store_true",
+                    help="replace the model's propeller and engine by thrusters driven by "
+                    "JSBSim's recorded thrust (a diagnostic: thrust_oracle); no slipstream "
+                    "and no propeller coefficients are fitted")
     args = ap.parse_args()
     if args.no_throttle_steps:
         TRAIN[:] = [(v, h, f"{n}, no throttle", without_throttle(m)) for v, h, n, m in TRAIN]
@@ -415,9 +474,13 @@ def main() -> int:
                                    drop=args.jsbsim_drop,
                                    symmetric_controls=args.jsbsim_symmetric_controls))
     groups = list(GROUPS[:2] if args.quick else GROUPS)
-    if args.no_slipstream:
+    if args.no_slipstream or args.thrust_from_jsbsim:
         groups = [(name, [p for p in pats if not p.endswith(".slipstream")])
                   for name, pats in groups]
+    if args.thrust_from_jsbsim:  # the thrust is the input; the torque's ratio is fitted
+        groups = [(name, [p for p in pats if not p.startswith("prop.")]
+                   + (["torque*.thrust"] if i == 0 else [])) for i, (name, pats) in
+                  enumerate(groups)]
     for p in args.hold:
         if not any(p in pats for _, pats in groups):
             ap.error(f"--hold: {p!r} is not in the fitted groups")
@@ -449,6 +512,8 @@ def main() -> int:
                                       args.jsbsim_symmetric_controls),
                                      *((f"jsbsim-no-{n}", True) for n in args.jsbsim_drop),
                                      ("no-throttle-steps", args.no_throttle_steps),
+                                     ("thrust-from-jsbsim", args.thrust_from_jsbsim),
+                                     ("equation-error", args.method == "equation_error"),
                                      (f"throttle-lag{args.throttle_lag:g}",
                                       args.throttle_lag > 0),
                                      *((f"hold-{p}", True) for p in args.hold),
@@ -473,7 +538,14 @@ def main() -> int:
         if g < len(groups):
             groups[g] = (groups[g][0], groups[g][1] + [p])
     t0 = time.perf_counter()
-    train, held = record(TRAIN, TRAIN_SECONDS), record(HELD_OUT, SECONDS)
+    train = record(TRAIN, TRAIN_SECONDS, args.thrust_from_jsbsim)
+    held = record(HELD_OUT, SECONDS, args.thrust_from_jsbsim)
+    if args.thrust_from_jsbsim:
+        arms = [f.metadata["prop_roll_arm_m"] for f in train + held]
+        print(f"JSBSim's propeller rolling moment over its thrust at the trims: "
+              f"{min(arms):.3f}..{max(arms):.3f} m", file=sys.stderr)
+        cfg = dataclasses.replace(cfg, aircraft=thrust_oracle(
+            cfg.aircraft, train[0].metadata["prop_roll_arm_m"]))
     train = [lag_throttle(f, args.throttle_lag) for f in train]
     held = [lag_throttle(f, args.throttle_lag) for f in held]
     t_rec = time.perf_counter() - t0
@@ -487,7 +559,7 @@ def main() -> int:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", fj.IdentifiabilityWarning)
             res = fj.fit(aircraft, train, bounded(cfg.aircraft, selected, extra), dt=DT,
-                         segment_seconds=segment, steps=steps, tol=TOL,
+                         segment_seconds=segment, steps=steps, tol=TOL, method=args.method,
                          weights=weights,
                          callback=lambda i, loss, g: print(f"  {name}: iteration {i}: loss "
                                                            f"{loss:.5g}", file=sys.stderr))

@@ -39,3 +39,32 @@ def test_the_repository_page_has_the_markers_once(run):
     # the hand-written sections lie outside the generated part
     tail = text[text.index(run.END):]
     assert "## Before and after the one-kernel change" in tail
+
+
+def test_the_jsbsim_fits_thrust_oracle_flies_the_recorded_thrust():
+    """benchmarks/fit_jsbsim.py --thrust-from-jsbsim: the throttle times THRUST_SCALE is the
+    force on the propeller's line, and the pair's rolling moment is the arm times it."""
+    import jax.numpy as jnp
+    import numpy as np
+
+    import flightjax as fj
+
+    spec = importlib.util.spec_from_file_location("fit_jsbsim",
+                                                  ROOT / "benchmarks" / "fit_jsbsim.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)  # defines functions only: nothing runs on import
+    config = fj.load_aircraft(ROOT / "configs" / "c172.toml").aircraft
+    ac = bench.thrust_oracle(config, 0.27)
+    assert ac.propellers is None and ac.n_thrusters == 3
+    mp = ac.mass_properties()
+    state = fj.State.create(p_w=(0.0, 0.0, -1000.0), v_w=(1e-9, 0.0, 0.0))
+    loads = [fj.aircraft_loads(ac, mp, state, fj.Controls(throttle=t), jnp.zeros(3))
+             for t in (0.0, 0.25)]
+    force = np.asarray(loads[1].force_b - loads[0].force_b)
+    torque = np.asarray(loads[1].torque_b - loads[0].torque_b)
+    thrust = 0.25 * bench.THRUST_SCALE
+    axis = np.asarray(config.propellers.axis_b[0])
+    np.testing.assert_allclose(force, thrust * axis, rtol=1e-12, atol=1e-9)
+    arm = np.asarray(config.propellers.position_b[0]) - np.asarray(mp.cg_b)
+    expected = np.cross(arm, thrust * axis) + np.array([-0.27 * thrust, 0.0, 0.0])
+    np.testing.assert_allclose(torque, expected, rtol=1e-12, atol=1e-9)
