@@ -196,6 +196,7 @@ def findings(rows, models, coeff, ref_condition) -> list[str]:
         return v[0] if v else None
 
     k_tail = fitted_value("htail", sf.rate_factor) if sf.rate_term else None
+    slip_tail = fitted_value("htail", sf.slipstream) if sf.slipstream_term else 0.0
     k_wing = fitted_value("wing", sf.rate_factor) if sf.rate_term else None
     from flightjax._identification.parameters import dihedral_angles
 
@@ -243,16 +244,17 @@ def findings(rows, models, coeff, ref_condition) -> list[str]:
         "YASim's piston engine (constant torque, equation 4.17) with its closed-throttle "
         "manifold pressure fitted below 0 (a dead band of the throttle) fits "
         "the training flights far better and predicts the held-out ones worse "
-        "(`--yasim-engine`; docs/identification.md, \"Variants\"); so does the config's "
-        "engine with its idle fraction below 0 |",
+        "(`--yasim-engine`; docs/identification.md, \"Variants\", measured before the "
+        "recorder's altitude fix); so does the config's engine with its idle fraction "
+        "below 0, before the fix and after it |",
         f"| pitching moment per unit throttle `M_dt` | {r['M_dt']:.2f} | the slipstream "
-        "extension (docs/model.md, section 3.10) washes the whole tail; its coefficient "
-        "sits at its bound | JSBSim scales only the elevator's moment with the "
-        "slipstream's dynamic pressure: a slipstream factor on the control deflection's "
-        "lift alone; not built. With JSBSim's controls in the free stream (a modified "
-        "copy, `fit_jsbsim.py --jsbsim-free-stream-controls`) the fitted model's pitch "
-        "balances at JSBSim's trims, and the held-out errors move little (docs/"
-        "identification.md, \"Terms taken out of JSBSim\") |",
+        "extension (docs/model.md, section 3.10) washes the whole tail (the fitted "
+        f"model's coefficient {slip_tail:.2f}) | JSBSim scales only the elevator's moment "
+        "with the slipstream's dynamic pressure: a slipstream factor on the control "
+        "deflection's lift alone; not built. With JSBSim's thrust as the input "
+        "(`fit_jsbsim.py --thrust-from-jsbsim`), JSBSim's controls in the free stream (a "
+        "modified copy, `--jsbsim-free-stream-controls`) take 0.8 m/s and 4 m off the "
+        "held-out 20 s errors (docs/identification.md, \"After the altitude fix\") |",
         f"| the spiral: stable at {len(rows) - js_div} of {len(rows)} conditions | "
         f"divergent at {fit_div} of {len(rows)} | follows from `L_v`, `L_r`, `N_v`, `N_r` "
         "| the dihedral above |",
