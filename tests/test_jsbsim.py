@@ -1,6 +1,7 @@
 """The JSBSim recorder: frames, units and sign conventions, checked on short recordings."""
 
 import math
+import pathlib
 import sys
 
 import jax
@@ -16,6 +17,7 @@ from flightjax import manoeuvres as mn  # noqa: E402
 from flightjax import rotations as rot  # noqa: E402
 from flightjax._io.flight_files import read_csv, write_csv  # noqa: E402
 
+ROOT = pathlib.Path(__file__).resolve().parents[1]
 DT = 1 / 120
 OMEGA_EARTH = 7.292115e-5  # rad/s
 
@@ -218,6 +220,9 @@ def test_the_world_origin_is_at_sea_level_so_the_model_flies_in_jsbsims_air():
     bad = d.replace(metadata=dict(d.metadata, origin_altitude_m=1500.0))
     with pytest.raises(fj.InputError, match=r"origin_altitude_m.*sea level"):
         bad.initial_state()
+    with pytest.raises(fj.InputError, match=r"data\[0\]: metadata\['origin_altitude_m'\]"):
+        fj.fit(fj.load_aircraft(ROOT / "configs" / "c172.toml").aircraft, [bad],
+               ["wing*.c0"], steps=1)
 
 
 def test_errors_and_benchmark_helper(monkeypatch):

@@ -132,6 +132,7 @@ def _flight_arrays(flights, aircraft, dt, method, smooth_seconds=0.2):
         if n_prop and f.n_propellers != n_prop:
             raise InputError(f"data[{i}].prop_omega: {f.n_propellers} propeller columns for "
                              f"an aircraft with {n_prop}")
+        f.require_sea_level_origin(f"data[{i}]: ")
         g = f.resample(dt) if dt is not None else f
         t = np.asarray(g.t)
         if dt is not None and not np.allclose(np.diff(t), dt, rtol=1e-6):

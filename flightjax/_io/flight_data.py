@@ -164,17 +164,23 @@ class FlightData(eqx.Module):
         `omega_b`; works on traced data inside ``jit``).
         """
         self._require("p_w", "v_w", "q_wb", "omega_b", what="initial_state")
-        origin = self.metadata.get("origin_altitude_m", 0.0)
-        if origin != 0:  # a simulation would fly at -p_w[2], the wrong air
-            raise InputError(f"metadata['origin_altitude_m']: p_w's origin is {origin!r} m "
-                             "above sea level, but flightjax's atmosphere reads the "
-                             "altitude as -p_w[2]; shift p_w[:, 2] by -origin_altitude_m "
-                             "and drop the key (docs/data-format.md)")
+        self.require_sea_level_origin()
         if prop_omega is None:
             prop_omega = () if self.prop_omega is None else self.prop_omega[0]
         return State.create(p_w=self.p_w[0], v_w=self.v_w[0], q_wb=self.q_wb[0],
                             omega_b=self.omega_b[0], prop_omega=prop_omega,
                             prop_pitch=prop_pitch)
+
+    def require_sea_level_origin(self, where: str = "") -> None:
+        """Raise :class:`flightjax.InputError` if the metadata puts `p_w`'s origin away
+        from sea level (``origin_altitude_m`` != 0): a simulation from these states would
+        fly at ``-p_w[2]``, in the wrong air (docs/data-format.md)."""
+        origin = self.metadata.get("origin_altitude_m", 0.0)
+        if origin != 0:
+            raise InputError(f"{where}metadata['origin_altitude_m']: p_w's origin is "
+                             f"{origin!r} m above sea level, but flightjax's atmosphere "
+                             "reads the altitude as -p_w[2]; shift p_w[:, 2] by "
+                             "-origin_altitude_m and drop the key (docs/data-format.md)")
 
     def controls(self, n_steps: int | None = None, **defaults) -> Controls:
         """The recorded controls as a :class:`flightjax.Controls` time series for
