@@ -1,6 +1,6 @@
 """Stability and control derivatives of the C172-like model against JSBSim's c172p.
 
-    python benchmarks/jsbsim_derivatives.py   # writes docs/jsbsim-derivatives.md (~1.5 min)
+    python benchmarks/jsbsim_derivatives.py   # writes docs/jsbsim-derivatives.md (~2.5 min)
     python benchmarks/jsbsim_derivatives.py --model dihedral=out/fit-jsbsim-....toml
                                               # and a variant fit: out/jsbsim-derivatives.md
 
