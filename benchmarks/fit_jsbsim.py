@@ -237,7 +237,6 @@ def lag_throttle(flight, tau):
 #: for it (its propeller's thrust and rolling moment on the airframe), with their units.
 THRUST_SCALE = 4000.0
 JSBSIM_THRUST, JSBSIM_PROP_ROLL = "propulsion/engine/thrust-lbs", "moments/l-prop-lbsft"
-LBF, LBF_FT = 4.4482216152605, 1.3558179483314004
 
 
 def record(conditions, seconds, thrust_from_jsbsim=False):
@@ -247,6 +246,8 @@ def record(conditions, seconds, thrust_from_jsbsim=False):
     if not thrust_from_jsbsim:
         return [fj.jsbsim.record(MODEL[0], m, seconds=seconds, airspeed_mps=v, altitude_m=h)
                 for v, h, _, m in conditions]
+    from flightjax._io.jsbsim import FT, LBF
+
     out = []
     for v, h, _, m in conditions:
         f, p = fj.jsbsim.record(MODEL[0], m, seconds=seconds, airspeed_mps=v, altitude_m=h,
@@ -258,8 +259,8 @@ def record(conditions, seconds, thrust_from_jsbsim=False):
                                f"{frac.max() * THRUST_SCALE:.0f} N")
         md = dict(f.metadata, trim_throttle=float(frac[0]),
                   jsbsim_trim_throttle=f.metadata["trim_throttle"],
-                  prop_roll_arm_m=float(-p[JSBSIM_PROP_ROLL][0] * LBF_FT
-                                        / (p[JSBSIM_THRUST][0] * LBF)))
+                  prop_roll_arm_m=float(-p[JSBSIM_PROP_ROLL][0] * FT
+                                        / p[JSBSIM_THRUST][0]))
         out.append(f.replace(throttle=frac, prop_omega=None, metadata=md))
     return out
 

@@ -219,32 +219,22 @@ class ParameterSpace:
                 self.transforms.append(entries[g[0]][3])
                 self.members.append([entries[j][0] for j in g])
                 self.params.append(sel)
-        # a selected slipstream coefficient (docs/model.md, section 3.10) needs the term
-        # evaluated: turned on here (at the aircraft's coefficients, 0 by default, the
-        # dynamics are unchanged), so that the fit can move it from 0
-        if (aircraft.surfaces is not None and not aircraft.surfaces.slipstream_term
-                and any(entries[j][1] == ("surfaces", "slipstream") for j in assign)):
-            from .._physics.surface import with_slipstream_term
+        # a selected coefficient of a term the surfaces do not evaluate turns the term on
+        # (at the aircraft's coefficients the dynamics are unchanged), so that the fit can
+        # move it: the slipstream (docs/model.md, section 3.10; 0 by default), YASim's
+        # induced-drag factor and chordwise drag scale (the extended law of section 3.8;
+        # 0 and 1), the rate factor (section 3.12; 1)
+        from .._physics import surface as sf
 
-            aircraft = _set(aircraft, ("surfaces",), with_slipstream_term(aircraft.surfaces))
-            self.aircraft = aircraft
-        # YASim's induced-drag factor and chordwise drag scale (section 3.8) are terms of
-        # the extended law: turned on the same way (at the neutral 0 and 1 the extended
-        # law is the note's, term for term)
-        if (aircraft.surfaces is not None and not aircraft.surfaces.extended
-                and any(entries[j][1] in (("surfaces", "induced"), ("surfaces", "cx"))
-                        for j in assign)):
-            from .._physics.surface import with_yasim_terms
-
-            aircraft = _set(aircraft, ("surfaces",), with_yasim_terms(aircraft.surfaces))
-            self.aircraft = aircraft
-        # the same for the rate factor (section 3.12): at factors of 1 nothing changes
-        if (aircraft.surfaces is not None and not aircraft.surfaces.rate_term
-                and any(entries[j][1] == ("surfaces", "rate_factor") for j in assign)):
-            from .._physics.surface import with_rate_term
-
-            aircraft = _set(aircraft, ("surfaces",), with_rate_term(aircraft.surfaces))
-            self.aircraft = aircraft
+        for flag, fields, turn_on in (("slipstream_term", ("slipstream",),
+                                       sf.with_slipstream_term),
+                                      ("extended", ("induced", "cx"), sf.with_yasim_terms),
+                                      ("rate_term", ("rate_factor",), sf.with_rate_term)):
+            if (aircraft.surfaces is not None and not getattr(aircraft.surfaces, flag)
+                    and any(entries[j][1] in [("surfaces", f) for f in fields]
+                            for j in assign)):
+                aircraft = _set(aircraft, ("surfaces",), turn_on(aircraft.surfaces))
+        self.aircraft = aircraft
         # per leaf: the parameter index of each element (-1: not fitted)
         self._maps = {}
         for j, k in assign.items():
