@@ -304,7 +304,7 @@ def bounded(config, patterns, extra=None):
     for p in patterns:
         if extra and p in extra:
             out.append(fj.Param(p, bounds=extra[p]))
-        elif p.endswith(".slipstream"):
+        elif p.endswith((".slipstream", ".control_slipstream")):
             out.append(fj.Param(p, bounds=SLIPSTREAM_BOUNDS))
         elif p.endswith(".dihedral"):
             out.append(fj.Param(p, bounds=DIHEDRAL_BOUNDS))
@@ -441,6 +441,10 @@ def main() -> int:
     ap.add_argument("--no-slipstream", action="store_true",
                     help="leave out the slipstream coefficients (the fits before the "
                     "extension; writes out/fit-jsbsim-no-slipstream.md, not the docs)")
+    ap.add_argument("--control-slipstream", action="store_true",
+                    help="fit the tail's and the fin's control slipstream (the deflection's "
+                    "force alone washed, docs/model.md, equation 3.16a: JSBSim's structure) "
+                    "instead of their whole-surface slipstream coefficients")
     ap.add_argument("--jsbsim-free-stream-controls", action="store_true",
                     help="fly a copy of JSBSim's c172p whose elevator and rudder moments "
                     "do not see the propeller's slipstream (a diagnostic; jsbsim_copy)")
@@ -477,6 +481,9 @@ def main() -> int:
     groups = list(GROUPS[:2] if args.quick else GROUPS)
     if args.no_slipstream or args.thrust_from_jsbsim:
         groups = [(name, [p for p in pats if not p.endswith(".slipstream")])
+                  for name, pats in groups]
+    elif args.control_slipstream:
+        groups = [(name, [p.replace(".slipstream", ".control_slipstream") for p in pats])
                   for name, pats in groups]
     if args.thrust_from_jsbsim:  # the thrust is the input; the torque's ratio is fitted
         groups = [(name, [p for p in pats if not p.startswith("prop.")]
@@ -519,6 +526,7 @@ def main() -> int:
                                       args.throttle_lag > 0),
                                      *((f"hold-{p}", True) for p in args.hold),
                                      ("no-slipstream", args.no_slipstream),
+                                     ("control-slipstream", args.control_slipstream),
                                      ("jsbsim-mass", args.jsbsim_mass),
                                      ("yasim-engine", args.yasim_engine)) if on]
     variant += [f"{p}={lo:g}:{hi:g}@{extra_group[p] + 1}" for p, (lo, hi) in extra.items()]

@@ -19,7 +19,9 @@ segment's ``c0`` times ``exp(theta_g)``"), which is what flight data can identif
 fitted in log space (they stay positive), control gains as scale factors too (so a shared
 factor keeps the left and right ailerons antisymmetric), signed offsets (``cz0``,
 positions, dihedral angles) and the slipstream coefficients (``htail*.slipstream``, which
-start at 0; selecting one turns the term on, docs/model.md, section 3.10) additively, and
+start at 0; selecting one turns the term on, docs/model.md, section 3.10; and
+``htail*.control_slipstream``, the slipstream of the control deflection alone, equation
+3.16a, turned on for the selected surfaces) additively, and
 ``eta_c`` through a logit (it stays in (0, 1)); the rate factors (``htail*.rate_factor``,
 docs/model.md, section 3.12) as scale factors from 1, selecting one turns their term on.
 Two of YASim's surface terms (docs/model.md, section 3.8) can be fitted on any aircraft:
@@ -50,7 +52,7 @@ __all__ = ["Param", "ParameterSpace", "coefficient_names"]
 _SURFACE = {"c0": "log", "cz": "log", "cz0": "offset", "stall_alpha": "log",
             "stall_width": "log", "stall_peak": "log", "control_gain": "log",
             "position_b": "offset", "slipstream": "offset", "rate_factor": "log",
-            "induced": "offset", "cx": "log"}
+            "induced": "offset", "cx": "log", "control_slipstream": "offset"}
 _PROPELLER = {"J0": "log", "F0": "log", "eta_c": "logit", "radius": "log",
               "inertia": "log", "governor_gain": "log", "position_b": "offset"}
 #: YASim's jets and thrusters (docs/model.md, sections 4.8, 4.9): the thrusts and the jet's
@@ -75,7 +77,8 @@ _ENGINES = {
 #: others are unbounded): a fit keeps them inside it, so that the fitted aircraft's saved
 #: config loads. An open end (``idle_fraction < 1``, YASim's ``min_throttle < 1``) is held
 #: 1e-9 inside.
-_VALID = {"slipstream": (0.0, np.inf), "induced": (0.0, np.inf), "friction": (0.0, np.inf),
+_VALID = {"slipstream": (0.0, np.inf), "control_slipstream": (0.0, np.inf),
+          "induced": (0.0, np.inf), "friction": (0.0, np.inf),
           "idle_fraction": (-np.inf, 1.0 - 1e-9), "min_throttle": (-np.inf, 1.0 - 1e-9)}
 
 
@@ -234,6 +237,14 @@ class ParameterSpace:
                     and any(entries[j][1] in [("surfaces", f) for f in fields]
                             for j in assign)):
                 aircraft = _set(aircraft, ("surfaces",), turn_on(aircraft.surfaces))
+        # the control slipstream (equation 3.16a; 0 by default) is evaluated surface by
+        # surface: a selected surface joins the ones that have it
+        selected = {entries[j][2][0] for j in assign
+                    if entries[j][1] == ("surfaces", "control_slipstream")}
+        if selected and not selected <= set(aircraft.surfaces.control_slipstream_term):
+            on = set(aircraft.surfaces.control_slipstream_term) | selected
+            aircraft = _set(aircraft, ("surfaces",),
+                            sf.with_control_slipstream_term(aircraft.surfaces, on))
         self.aircraft = aircraft
         # per leaf: the parameter index of each element (-1: not fitted)
         self._maps = {}

@@ -330,6 +330,7 @@ def _expand_wing(i: int, w: dict) -> tuple[list[Surface], list[str]]:
         right.append(Surface.from_axes(pos, x_s, z_s, c0=w["cd0"] * area, cz=cz, cz0=cz0,
                                        control_gain=gain, name=f"wing[{i}] ({name})",
                                        slipstream=w.get("slipstream"),
+                                       control_slipstream=w.get("control_slipstream"),
                                        rate_factor=w.get("rate_factor"), **coeff))
         names.append(name)
     if not w["mirror"]:
@@ -343,6 +344,7 @@ def _raw_surface(i: int, s: dict) -> Surface:
     coeff = dict(c0=s["c0"], cz=s["cz"], cz0=s["cz0"], control_gain=_control_gain(s["control"]),
                  name=f"{path} ({s['name']})", extended=s.get("extended"),
                  slipstream=s.get("slipstream"), rate_factor=s.get("rate_factor"),
+                 control_slipstream=s.get("control_slipstream"),
                  **_surface_coefficients(s), **{k: s[k] for k in YASIM_TERMS if k in s})
     if s.get("axes") is not None:
         return Surface(s["position"], np.asarray(s["axes"], dtype=float), **coeff)
@@ -616,6 +618,8 @@ def format_aircraft(aircraft, name: str = "aircraft", cruise_speed: float | None
             lines.append(f"slipstream = {_toml_value(_leaf(s.slipstream))}")
         if s.rate_term:  # the same: evaluated for the whole stack
             lines.append(f"rate_factor = {_toml_value(_leaf(s.rate_factor))}")
+        if k in aircraft.surfaces.control_slipstream_term:  # evaluated per surface
+            lines.append(f"control_slipstream = {_toml_value(_leaf(s.control_slipstream))}")
         if cm is not None:
             for part in ("flap", "slat", "spoiler", "incidence"):
                 route = list(cm.surface_parts.get(part, ((-1, 0),) * aircraft.n_surfaces)[k])

@@ -167,6 +167,13 @@ SCHEMA: dict[str, list[Field]] = {
           "propeller axis (docs/model.md, section 3.10; a flightjax extension, not in "
           "YASim). Absent: no slipstream (YASim's model); given, even as 0, the term is "
           "evaluated and can be fitted.", "nonnegative"),
+        F("control_slipstream", "float", OMIT, "",
+          "Control slipstream coefficient of every segment: the further fraction of the "
+          "propeller's far-wake increase that the force of the segment's control "
+          "deflection alone gains, beyond slipstream (docs/model.md, equation 3.16a; a "
+          "flightjax extension). Absent: none; given, even as 0, the term is evaluated for "
+          "these segments (two more evaluations of the force law each) and can be fitted.",
+          "nonnegative"),
         F("rate_factor", "float", OMIT, "",
           "Rate factor of every segment: the scale of the air velocity the aircraft's "
           "rotation induces at the panels (docs/model.md, section 3.12; a flightjax "
@@ -218,6 +225,10 @@ SCHEMA: dict[str, list[Field]] = {
           "Propeller slipstream coefficient (see wing; docs/model.md, section 3.10). "
           "Absent: none; given, even as 0, the term is evaluated (for every surface of the "
           "aircraft).", "nonnegative"),
+        F("control_slipstream", "float", OMIT, "",
+          "Control slipstream coefficient (see wing; docs/model.md, equation 3.16a). "
+          "Absent: none; given, even as 0, the term is evaluated for this surface.",
+          "nonnegative"),
         F("rate_factor", "float", OMIT, "",
           "Rate factor (see wing; docs/model.md, section 3.12). Absent: 1, not evaluated; "
           "given, even as 1, the term is evaluated (for every surface of the aircraft).",

@@ -46,6 +46,7 @@ from .surface import (
     SurfaceActuators,
     SurfaceCoefficients,
     SurfaceFrames,
+    expand_actuators,
     prepare_surfaces,
     surface_air_loads,
     surface_frames,
@@ -182,7 +183,13 @@ def frames(prep: Prepared, channels: dict) -> StepInputs:
     if cm is not None:
         left, right = outputs(cm, channels, lanes)
         if prep.surfaces is not None:
-            act = surface_actuators(cm, left, right, prep.surfaces.half_c0.shape[0], lanes)
+            inc = prep.surfaces.increments
+            n = prep.surfaces.half_c0.shape[0] if inc is None else inc.n
+            act = surface_actuators(cm, left, right, n, lanes)
+            if inc is not None:  # the control slipstream's elements (3.16a)
+                rest = surface_actuators(cm, jnp.zeros_like(left), jnp.zeros_like(right),
+                                         n, lanes)
+                act = expand_actuators(act, rest, inc)
     fields = ("throttle", "prop_speed_target", "prop_feather", *ExtraControls._fields)
     values = {f: channels[f] for f in fields}
     pc = prep.propulsion

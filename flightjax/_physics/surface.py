@@ -44,7 +44,8 @@ from .rotations import axis_angle_matrix
 __all__ = ["Surface", "YASIM_TERMS", "SurfaceCoefficients", "SurfaceFrames", "prepare_surfaces",
            "surface_frames", "stall_factor_s", "surface_force_s", "surface_air_loads",
            "stall_factor", "deflected_axes", "surface_force", "surface_loads",
-           "CONTROL_CHANNELS"]
+           "CONTROL_CHANNELS", "with_control_slipstream_term", "ControlIncrements",
+           "expand_actuators"]
 
 #: Order of the control inputs that ``Surface.control_gain`` multiplies.
 CONTROL_CHANNELS = SURFACE_CHANNELS
@@ -73,16 +74,31 @@ YASIM_TERMS = {"cx": 1.0, "cy": 1.0, "shear": 0.0, "shear_tilt": 1.0, "induced":
                "transonic": 0.0, "mcrit": 0.6}
 
 
+#: The static fields of :class:`Surface`: which terms the kernel evaluates.
+STATIC_FIELDS = ("extended", "slipstream_term", "rate_term", "control_slipstream_term")
+
+
 def _with_flags(surface, **flags):
-    """`surface` with static flags set (`extended`, `slipstream_term`, `rate_term`; its
-    leaves unchanged)."""
+    """`surface` with static fields set (`extended`, `slipstream_term`, `rate_term`: bools;
+    `control_slipstream_term`: a tuple of stack indices; its leaves unchanged)."""
     leaves, treedef = jax.tree.flatten(surface)
     template = object.__new__(type(surface))
     for f in dataclasses.fields(surface):
         object.__setattr__(template, f.name, getattr(surface, f.name))
     for name, value in flags.items():
-        object.__setattr__(template, name, bool(value))
+        value = (tuple(sorted({int(i) for i in value})) if name == "control_slipstream_term"
+                 else bool(value))
+        object.__setattr__(template, name, value)
     return jax.tree.unflatten(jax.tree.structure(template), leaves)
+
+
+def with_control_slipstream_term(surface, indices):
+    """`surface` (a stack, or a batch of stacks) with the control slipstream (docs/model.md,
+    equation 3.16a) evaluated for the surfaces at `indices` of the stack (a sequence of
+    ints; empty: for none), its leaves unchanged. For one unstacked surface, ``(0,)`` turns
+    it on. Turning it on where the `control_slipstream` coefficients are 0 leaves the
+    dynamics unchanged (to rounding) and lets a fit or a gradient move them from 0."""
+    return _with_flags(surface, control_slipstream_term=indices)
 
 
 def with_rate_term(surface, on: bool = True):
@@ -182,6 +198,16 @@ class Surface(eqx.Module):
     - `slipstream_term`: static bool: whether the kernel evaluates the slipstream (True
       when `slipstream` is given, even as 0, so that a fit can move it from 0; otherwise
       the term costs nothing).
+    - `control_slipstream`: () [0], >= 0: the further fraction of the far-wake increase
+      that the force *of the control deflection alone* gains, beyond `slipstream`
+      (equation 3.16a): the deflection's increment in force is evaluated in the flow
+      washed by ``slipstream + control_slipstream``, the rest of the surface's force in
+      the flow washed by `slipstream`. JSBSim's c172p washes its elevator's and rudder's
+      deflections this way and not their surfaces.
+    - `control_slipstream_term`: static tuple of ints: the indices in the stack of the
+      surfaces for which the kernel evaluates it (``(0,)`` for one surface given
+      `control_slipstream`, even as 0; empty: the term costs nothing). Each costs two more
+      evaluations of the force law (:func:`with_control_slipstream_term`).
 
     flightjax's rate factor (docs/model.md, section 3.12; not in YASim):
 
@@ -223,10 +249,12 @@ class Surface(eqx.Module):
     transonic: jax.Array
     mcrit: jax.Array
     slipstream: jax.Array
+    control_slipstream: jax.Array
     rate_factor: jax.Array
     extended: bool = eqx.field(static=True, default=False)
     slipstream_term: bool = eqx.field(static=True, default=False)
     rate_term: bool = eqx.field(static=True, default=False)
+    control_slipstream_term: tuple = eqx.field(static=True, default=())
 
     def __init__(
         self,
@@ -245,6 +273,8 @@ class Surface(eqx.Module):
         extended: bool | None = None,
         slipstream=None,
         slipstream_term: bool | None = None,
+        control_slipstream=None,
+        control_slipstream_term: bool | None = None,
         rate_factor=None,
         rate_term: bool | None = None,
         **yasim_terms,
@@ -264,6 +294,9 @@ class Surface(eqx.Module):
           None: 0 without the term.
         - `slipstream_term`: None: True if `slipstream` is given (0 included); else as
           given.
+        - `control_slipstream`: the control slipstream coefficient (docs/model.md,
+          equation 3.16a), >= 0; None: 0 without the term. `control_slipstream_term`:
+          None: on if `control_slipstream` is given (0 included); else as given.
         - `rate_factor`: the rate factor (docs/model.md, section 3.12), >= 0; None: 1
           without the term. `rate_term`: None: True if `rate_factor` is given; else as
           given.
@@ -311,6 +344,13 @@ class Surface(eqx.Module):
         self.slipstream_term = (slipstream is not None if slipstream_term is None
                                 else bool(slipstream_term))
         val.require_nonnegative(f"{name}.slipstream", self.slipstream)
+        self.control_slipstream = _arr(f"{name}.control_slipstream",
+                                       0.0 if control_slipstream is None
+                                       else control_slipstream, ())
+        on = (control_slipstream is not None if control_slipstream_term is None
+              else bool(control_slipstream_term))
+        self.control_slipstream_term = (0,) if on else ()
+        val.require_nonnegative(f"{name}.control_slipstream", self.control_slipstream)
         self.rate_factor = _arr(f"{name}.rate_factor",
                                 1.0 if rate_factor is None else rate_factor, ())
         self.rate_term = rate_factor is not None if rate_term is None else bool(rate_term)
@@ -428,6 +468,9 @@ class Surface(eqx.Module):
             raise val.InputError(f"Surface.stack: surfaces have different batch shapes {shapes}")
         flags = {f: any(getattr(s, f) for s in surfaces)
                  for f in ("extended", "slipstream_term", "rate_term")}
+        # the control slipstream is evaluated for the surfaces that have it, by index
+        flags["control_slipstream_term"] = tuple(
+            i for i, s in enumerate(surfaces) if s.control_slipstream_term)
         surfaces = [s if all(getattr(s, f) == v for f, v in flags.items())
                     else _with_flags(s, **flags) for s in surfaces]
         return jax.tree.map(lambda *xs: jnp.stack(xs), *surfaces)
@@ -481,6 +524,9 @@ class SurfaceCoefficients(NamedTuple):
       gains (its `slipstream` coefficient on its nearest propeller, equation 3.16) and
       ``direction`` ``(3, n_p, *L')`` the body direction it gains it in (``-axis``,
       equation 3.15).
+    - `increments`: None (no control slipstream), or the :class:`ControlIncrements` that
+      say which elements after the aircraft's ``n`` surfaces are the control increments of
+      equation 3.16a (the stack then has ``n + 2 m`` elements).
     """
 
     r_b: jax.Array
@@ -495,6 +541,73 @@ class SurfaceCoefficients(NamedTuple):
     yasim: dict | None = None
     wash: tuple | None = None
     rate: jax.Array | None = None
+    increments: ControlIncrements | None = None
+
+
+@jax.tree_util.register_static
+@dataclasses.dataclass(frozen=True)
+class ControlIncrements:
+    """Where the control slipstream's elements are in a prepared stack (docs/model.md,
+    equation 3.16a; static, no array leaves): the aircraft's `n` surfaces come first (those
+    at `indices` undeflected: the surface at rest in its own slipstream), then ``m =
+    len(indices)`` copies of those surfaces deflected, in the flow washed by ``slipstream +
+    control_slipstream``, then ``m`` copies undeflected in the same flow with their force
+    negated: the last two blocks sum to the deflection's increment in the washed flow."""
+
+    n: int
+    indices: tuple
+
+    def at_rest(self) -> np.ndarray:
+        """``(n,)`` bool: the base surfaces evaluated undeflected."""
+        rest = np.zeros(self.n, dtype=bool)
+        rest[list(self.indices)] = True
+        return rest
+
+
+def _with_increments(surfaces: Surface, batched: bool):
+    """`surfaces` extended by the control slipstream's two blocks (:class:`ControlIncrements`,
+    docs/model.md, equation 3.16a), and the increments. One gather per leaf; the blocks
+    differ from their surfaces in three leaves: the gains (0 for an undeflected element),
+    `c0` (negated in the last block) and `slipstream` (``slipstream + control_slipstream``
+    in the two blocks; the base's is 0 without the slipstream term)."""
+    ax = 1 if batched else 0
+    n = surfaces.c0.shape[ax]
+    idx = tuple(int(i) for i in surfaces.control_slipstream_term)
+    if any(not 0 <= i < n for i in idx):
+        raise val.InputError(f"surfaces.control_slipstream_term: indices {idx} outside the "
+                             f"stack of {n} surfaces")
+    inc = ControlIncrements(n, idx)
+    m = len(idx)
+    gather = np.concatenate([np.arange(n), idx, idx]).astype(np.int32)
+    ext = jax.tree.map(lambda x: jnp.take(x, gather, axis=ax), surfaces)
+    block = np.repeat([0, 1, 2], [n, m, m])
+    deflected = np.concatenate([~inc.at_rest(), np.ones(m, bool), np.zeros(m, bool)])
+    sign = np.where(block == 2, -1.0, 1.0)
+    washed = (block > 0).astype(float)
+    base = ext.slipstream if surfaces.slipstream_term else jnp.zeros_like(ext.slipstream)
+    dt = ext.c0.dtype
+    return eqx.tree_at(
+        lambda s: (s.control_gain, s.c0, s.slipstream), ext,
+        (ext.control_gain * jnp.asarray(deflected[:, None], dt),
+         ext.c0 * jnp.asarray(sign, dt),
+         base + jnp.asarray(washed, dt) * ext.control_slipstream)), inc
+
+
+def expand_actuators(act: SurfaceActuators, rest: SurfaceActuators,
+                     inc: ControlIncrements) -> SurfaceActuators:
+    """The moving parts of the ``n + 2 m`` elements of a stack with control increments
+    (:class:`ControlIncrements`): each part ``(n, *L)`` of `act` (this step's) and `rest`
+    (every control at 0) becomes ``(n + 2 m, *L)``: the base surfaces (at rest where they
+    have the term), the deflected block, the block at rest (docs/model.md, equation
+    3.16a)."""
+    idx = np.asarray(inc.indices, dtype=np.int32)
+    keep_rest = inc.at_rest()
+
+    def one(a, r):
+        mask = keep_rest.reshape((-1,) + (1,) * (a.ndim - 1))
+        return jnp.concatenate([jnp.where(mask, r, a), a[idx], r[idx]])
+
+    return SurfaceActuators(*(one(a, r) for a, r in zip(act, rest, strict=True)))
 
 
 class SurfaceFrames(NamedTuple):
@@ -542,7 +655,9 @@ def prepare_surfaces(surfaces: Surface, cg_b, n_lanes: int = 0, batched: bool = 
     - `n_lanes`, `batched`: the layout (:func:`flightjax._physics.layout.to_kernel`).
     - `propellers`: the aircraft's stacked :class:`~flightjax.Propeller` (leaves
       ``(*B, n_p, ...)``) or None; with the static ``surfaces.slipstream_term`` the
-      slipstream's weights and directions (docs/model.md, section 3.10).
+      slipstream's weights and directions (docs/model.md, section 3.10); with
+      ``surfaces.control_slipstream_term`` the stack is extended by the control
+      increments' elements (:class:`ControlIncrements`, equation 3.16a).
 
     The four flow cases (docs/model.md, equation 3.3) get their stall constants here:
     the stall angle, width and peak of each case and the positive stall angle of its flow
@@ -551,6 +666,9 @@ def prepare_surfaces(surfaces: Surface, cg_b, n_lanes: int = 0, batched: bool = 
     def k(x, n_comp=0, reverse=False):
         return to_kernel(x, n_comp, n_lanes, batched, reverse=reverse)
 
+    increments = None
+    if surfaces.control_slipstream_term and propellers is not None:  # (3.16a)
+        surfaces, increments = _with_increments(surfaces, batched)
     n_elem = surfaces.c0.ndim - (1 if batched else 0)
     cg = jnp.asarray(cg_b)
     cg = cg.reshape(cg.shape[:1] + (1,) * n_elem + cg.shape[1:])
@@ -570,7 +688,7 @@ def prepare_surfaces(surfaces: Surface, cg_b, n_lanes: int = 0, batched: bool = 
         yasim["alpha0"], yasim["width0"] = sa[0], sw[0]
         yasim["inv_w0"] = inv_w[0]
     wash = None
-    if surfaces.slipstream_term and propellers is not None:
+    if (surfaces.slipstream_term or increments is not None) and propellers is not None:
         weights = surfaces.slipstream[..., None] * slipstream_shares(surfaces, propellers)
         weights = k(weights)  # (n, n_p, *L') -> (n_p, n, *L')
         wash = (jnp.swapaxes(weights, 0, 1),
@@ -580,7 +698,8 @@ def prepare_surfaces(surfaces: Surface, cg_b, n_lanes: int = 0, batched: bool = 
         gain=k(surfaces.control_gain, 1), half_c0=0.5 * k(surfaces.c0), cz=k(surfaces.cz),
         cz0=k(surfaces.cz0), inv_w=inv_w, t0=sa * inv_w,
         boost=where(stall, c_s / (2 * a_p_safe), 1.0), yasim=yasim, wash=wash,
-        rate=k(surfaces.rate_factor) if surfaces.rate_term else None)
+        rate=k(surfaces.rate_factor) if surfaces.rate_term else None,
+        increments=increments)
 
 
 def surface_frames(s: SurfaceCoefficients, inputs=None) -> SurfaceFrames:

@@ -24,7 +24,7 @@ import numpy as np
 
 from .._physics.aircraft import Aircraft
 from .._physics.control_map import CHANNELS, ControlMap
-from .._physics.surface import YASIM_TERMS, Surface
+from .._physics.surface import STATIC_FIELDS, YASIM_TERMS, Surface
 from .._validation import InputError, is_concrete
 from ._controls import channel_of, configuration_values, evaluate
 from ._geometry import YASIM_TO_FRD, apply_solution, surface_layout, surfaces
@@ -327,10 +327,11 @@ def _surface_stack(fields: dict) -> Surface:
     concrete = all(is_concrete(x) for x in jax.tree.leaves(fields))
     template = Surface(np.zeros(3), np.eye(3), c0=1.0, flap_lift=0.1)  # extended = True
     names = [f.name for f in dataclasses.fields(Surface)
-             if f.name not in ("extended", "slipstream_term", "rate_term")]
-    # flightjax's slipstream and rate factor (docs/model.md, sections 3.10 and 3.12) are
+             if f.name not in STATIC_FIELDS]
+    # flightjax's slipstreams and rate factor (docs/model.md, sections 3.10 and 3.12) are
     # not YASim's: 0 and 1, not evaluated
     fields = {"slipstream": jnp.zeros_like(jnp.asarray(fields["c0"])),
+              "control_slipstream": jnp.zeros_like(jnp.asarray(fields["c0"])),
               "rate_factor": jnp.ones_like(jnp.asarray(fields["c0"])), **fields}
     leaves = [jnp.asarray(fields[n]) for n in names]
     stack = jax.tree.unflatten(jax.tree.structure(template), leaves)
