@@ -441,6 +441,9 @@ def main() -> int:
     ap.add_argument("--no-slipstream", action="store_true",
                     help="leave out the slipstream coefficients (the fits before the "
                     "extension; writes out/fit-jsbsim-no-slipstream.md, not the docs)")
+    ap.add_argument("--train-at", action="append", default=[], metavar="V:H:M",
+                    help="also train on JSBSim's flight at V m/s and H m through training "
+                    "manoeuvre M (A or B); repeatable (the held-out flights stay the same)")
     ap.add_argument("--control-slipstream", action="store_true",
                     help="fit the tail's and the fin's control slipstream (the deflection's "
                     "force alone washed, docs/model.md, equation 3.16a: JSBSim's structure) "
@@ -469,6 +472,12 @@ def main() -> int:
                     "JSBSim's recorded thrust (a diagnostic: thrust_oracle); no slipstream "
                     "and no propeller coefficients are fitted")
     args = ap.parse_args()
+    for e in args.train_at:
+        try:
+            v, h, m = e.split(":")
+            TRAIN.append((float(v), float(h), f"train {m}", {"A": TRAIN_A, "B": TRAIN_B}[m]))
+        except (ValueError, KeyError):
+            ap.error(f"--train-at: expected V:H:M with M in A, B, got {e!r}")
     if args.no_throttle_steps:
         TRAIN[:] = [(v, h, f"{n}, no throttle", without_throttle(m)) for v, h, n, m in TRAIN]
         HELD_OUT[:] = [(v, h, f"{n}, no throttle", without_throttle(m))
@@ -530,6 +539,7 @@ def main() -> int:
                                      ("jsbsim-mass", args.jsbsim_mass),
                                      ("yasim-engine", args.yasim_engine)) if on]
     variant += [f"{p}={lo:g}:{hi:g}@{extra_group[p] + 1}" for p, (lo, hi) in extra.items()]
+    variant += [f"train-at-{e}" for e in args.train_at]
     variant += [f"weight-{k}={v:g}" for k, v in weights.items() if WEIGHTS.get(k) != v]
     official = not args.quick and segment == SEGMENT and not variant
     cfg = fj.load_aircraft(ROOT / "configs" / "c172.toml")

@@ -13,6 +13,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 import flightjax as fj
 from flightjax._physics.atmosphere import (
@@ -202,7 +203,8 @@ def slipstream_shares(surface_position_b, propellers):
 
 
 def surface_loads(
-    surfaces: Surface, v_air_cg_b, omega_b, cg_b, density, control_inputs=None, wash_b=None
+    surfaces: Surface, v_air_cg_b, omega_b, cg_b, density, control_inputs=None, wash_b=None,
+    control_wash_b=None,
 ) -> tuple[jax.Array, jax.Array]:
     """Total aerodynamic force and torque about the CG of an aircraft's stacked surfaces.
 
@@ -221,6 +223,8 @@ def surface_loads(
     - `density`: () kg/m^3.
     - `control_inputs`: (4,) (elevator, aileron, rudder, flaps), or None for zeros.
     - `wash_b`: (n, 3) m/s, the slipstream's velocity at each surface (body axes), or None.
+    - `control_wash_b`: (n, 3) m/s, the further velocity that the control deflection's
+      force of the surfaces with the control slipstream sees (the spec's 3.16a), or None.
 
     **Returns:** `(force_b, torque_b)`, (3,) N and (3,) N m, body axes, torque about the CG.
     """
@@ -232,16 +236,25 @@ def surface_loads(
             f"shape {surfaces.batch_shape}; vmap over extra batch axes"
         )
 
-    def one(surface, wash):
+    def one(surface, wash, control_wash, controlled):
         r_b = surface.position_b - cg_b
         k = surface.rate_factor if surface.rate_term else 1.0  # the rate factor (3.18)
         v_b = v_air_cg_b - k * jnp.cross(omega_b, r_b) + wash
         F_b = surface_force(surface, v_b, density, control_inputs)
+        if control_wash_b is not None:  # (3.16a): at rest in v_b, the increment in v_c
+            v_c = v_b + control_wash
+            F_c = (surface_force(surface, v_b, density)
+                   + surface_force(surface, v_c, density, control_inputs)
+                   - surface_force(surface, v_c, density))
+            F_b = jnp.where(controlled, F_c, F_b)
         return F_b, jnp.cross(r_b, F_b)
 
-    if wash_b is None:
-        wash_b = jnp.zeros(surfaces.position_b.shape, surfaces.position_b.dtype)
-    F_b, tau_b = jax.vmap(one)(surfaces, wash_b)
+    zeros = jnp.zeros(surfaces.position_b.shape, surfaces.position_b.dtype)
+    controlled = np.zeros(surfaces.position_b.shape[0], bool)
+    controlled[list(surfaces.control_slipstream_term)] = True
+    F_b, tau_b = jax.vmap(one)(surfaces, zeros if wash_b is None else wash_b,
+                               zeros if control_wash_b is None else control_wash_b,
+                               controlled)
     return jnp.sum(F_b, axis=0), jnp.sum(tau_b, axis=0)
 
 
@@ -349,9 +362,10 @@ def loads(aircraft, mp, state, controls, wind_w) -> Loads:
     prop_omega_dot = jnp.zeros_like(state.prop_omega)
     prop_pitch_dot = jnp.zeros_like(state.prop_pitch)
 
-    wash_b = None
-    if (aircraft.surfaces is not None and aircraft.surfaces.slipstream_term
-            and aircraft.propellers is not None):
+    wash_b = control_wash_b = None
+    if (aircraft.surfaces is not None and aircraft.propellers is not None
+            and (aircraft.surfaces.slipstream_term
+                 or aircraft.surfaces.control_slipstream_term)):
         # the slipstream (the spec's 3.14-3.16): each propeller's far-wake increase, along
         # minus its axis, times the surface's coefficient and its share
         pl = propulsion_loads(aircraft.propellers, aircraft.engines, state.prop_omega,
@@ -367,11 +381,16 @@ def loads(aircraft, mp, state, controls, wind_w) -> Loads:
         dv = slipstream_speed(pl.thrust, v_axial, density, props.radius)       # (n_p,)
         shares = jax.vmap(lambda p: slipstream_shares(p, props))(
             aircraft.surfaces.position_b)                                       # (n, n_p)
-        wash_b = (aircraft.surfaces.slipstream[:, None] * shares * dv) @ (-props.axis_b)
+        k_s = (aircraft.surfaces.slipstream if aircraft.surfaces.slipstream_term
+               else jnp.zeros_like(aircraft.surfaces.slipstream))
+        wash_b = (k_s[:, None] * shares * dv) @ (-props.axis_b)
+        if aircraft.surfaces.control_slipstream_term:  # (3.16a)
+            control_wash_b = ((aircraft.surfaces.control_slipstream[:, None] * shares * dv)
+                              @ (-props.axis_b))
 
     if aircraft.surfaces is not None:
         f, t = surface_loads(aircraft.surfaces, v_air_cg_b, state.omega_b, mp.cg_b, density,
-                             controls.surface_inputs(), wash_b)
+                             controls.surface_inputs(), wash_b, control_wash_b)
         force_b, torque_b = force_b + f, torque_b + t
 
     if aircraft.propellers is not None:

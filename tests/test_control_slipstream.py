@@ -2,7 +2,8 @@
 deflection alone evaluated in the propeller's washed flow. Checked against an independent
 construction from the whole-surface slipstream (section 3.10, itself checked in
 tests/test_slipstream.py), the exact scaling on the propeller's axis, neutrality, both
-autodiff modes, the singular points, batches, YASim's control map, configs and a fit."""
+autodiff modes, the singular points, batches, YASim's control map, configs and a fit.
+The kernel against the test oracle: tests/test_kernel_oracle.py."""
 
 import pathlib
 
@@ -315,6 +316,10 @@ def test_config_keys_errors_and_round_trip(c172):
         fj.Surface(np.zeros(3), np.eye(3), c0=1.0, control_slipstream=-1.0, name="tail")
 
 
+# in the slow set (the suite's time): the fit's handling of a term it turns on is
+# tests/test_slipstream.py's fit from zero (default run), and the selection and bounds
+# are test_selecting_it_turns_it_on_for_those_surfaces_only above
+@pytest.mark.slow
 def test_the_coefficient_is_fitted_from_zero(c172):
     """Synthetic flights of a C172 whose elevator's deflection gains 0.8 of the
     slipstream; the fit starts from the config (no term) and recovers it."""

@@ -214,6 +214,11 @@ def _term_equals_oracle(ac, without, field, seed, what, other):
         np.testing.assert_allclose(a, b, rtol=RTOL, atol=RTOL * float(np.max(np.abs(b))))
 
 
+# in the slow set (the suite's time): the default run's control-slipstream test below has
+# this washed tail too (values, the tangent along every coefficient, the slipstream's
+# included, the gradient with respect to the state), and tests/test_slipstream.py's
+# check_grads covers the gradient with respect to the slipstream coefficients
+@pytest.mark.slow
 def test_the_slipstream_kernel_equals_the_oracle_in_value_and_both_modes():
     """The C172-like with a washed tail: values, the tangent along the state and every
     coefficient the oracle has (the slipstream coefficients included), and the gradient
@@ -242,6 +247,29 @@ def test_the_rate_factor_kernel_equals_the_oracle_in_value_and_both_modes():
     washed = _washed(_with_governor(_config("c172")))
     _term_equals_oracle(_rated(washed), washed, "rate_factor", 15, "rate factor",
                         lambda g: g.surfaces.c0)
+
+
+def _controlled(ac):
+    """`ac` with the control slipstream (docs/model.md, equation 3.16a) on the tail: 1.0
+    on the horizontal tail's deflection, 0.6 on the rudder's."""
+    from flightjax._physics.surface import with_control_slipstream_term
+
+    k = [1.0 if n.startswith("htail") else 0.6 if n.startswith("fin") else 0.0
+         for n in ac.surface_names]
+    on = [i for i, x in enumerate(k) if x]
+    ac = eqx.tree_at(lambda a: a.surfaces, ac,
+                     with_control_slipstream_term(ac.surfaces, on))
+    return eqx.tree_at(lambda a: a.surfaces.control_slipstream, ac, jnp.asarray(k))
+
+
+def test_the_control_slipstream_kernel_equals_the_oracle_in_value_and_both_modes():
+    """The C172-like with the whole-surface slipstream and the control slipstream on the
+    tail (the kernel's extra elements): values, the tangent along the state and every
+    coefficient (the control slipstream's included), and the gradient with respect to
+    the control slipstream coefficients, the control gains and the state."""
+    washed = _washed(_with_governor(_config("c172")))
+    _term_equals_oracle(_controlled(washed), washed, "control_slipstream", 17,
+                        "control slipstream", lambda g: g.surfaces.control_gain)
 
 
 @pytest.mark.parametrize("fleet", [False, True])

@@ -135,9 +135,9 @@ def as_surface(p):
     fields = [p[k] for k in p]
     s = eqx.tree_at(lambda s: [getattr(s, k) for k in p], one, [jnp.asarray(x) for x in fields])
     n = len(np.asarray(p["c0"]))
-    # YASim's terms, the slipstream coefficient and the rate factor (not in the
+    # YASim's terms, the slipstream coefficients and the rate factor (not in the
     # reference's dict) at their neutral values, one per surface
-    neutral = {**YASIM_TERMS, "slipstream": 0.0, "rate_factor": 1.0}
+    neutral = {**YASIM_TERMS, "slipstream": 0.0, "control_slipstream": 0.0, "rate_factor": 1.0}
     return eqx.tree_at(lambda s: [getattr(s, k) for k in neutral], s,
                        [jnp.full(n, v) for v in neutral.values()])
 
