@@ -63,32 +63,11 @@ def test_help_explains_every_option(capsys):
         assert "config" in text
 
 
-def test_fit_command_writes_fitted_config_and_plot(tmp_path, capsys):
-    import jax
-
-    from flightjax import manoeuvres as mn
-
-    cfg = fj.load_aircraft(C172)
-    r = fj.trim(cfg.aircraft, 50.0, 1000.0)
-    data = fj.synthetic_flight(cfg.aircraft, r.state, r.controls,
-                               mn.input_3211("elevator", 0.1, 0.5, 0.5), 6.0, 0.02,
-                               key=jax.random.PRNGKey(3))
-    fj.write_csv(data, tmp_path / "flight.csv")
-    out, png = tmp_path / "fitted.toml", tmp_path / "fit.png"
-    code = main(["--x64", "fit", C172, str(tmp_path / "flight.csv"), "--fit", "wing*.c0",
-                 "--fit", "prop.J0", "--steps", "10", "--out", str(out), "--plot", str(png)])
-    assert code == 0
-    text = capsys.readouterr()
-    assert "wing*.c0" in text.out and "std error" in text.out and "status:" in text.out
-    assert "loss" in text.err and "|grad|" in text.err
-    fitted = fj.load_aircraft(out)
-    assert fitted.aircraft.n_surfaces == cfg.aircraft.n_surfaces
-    assert png.stat().st_size > 10_000
-
-
 def test_fit_command_takes_several_flights_and_validates_on_held_out_ones(tmp_path, capsys):
     """`flightjax fit CONFIG A.csv B.csv --validate C.csv`: two training flights at two
-    conditions, one held-out flight at a third, its prediction errors before and after."""
+    conditions, one held-out flight at a third, its prediction errors before and after;
+    two `--fit` groups, the fitted config (`--out`) and the plot (`--plot`) written, the
+    progress on stderr."""
     import jax
 
     from flightjax import manoeuvres as mn
@@ -108,11 +87,17 @@ def test_fit_command_takes_several_flights_and_validates_on_held_out_ones(tmp_pa
     wrong = eqx.tree_at(lambda a: a.surfaces.c0, truth, truth.surfaces.c0 * np.where(
         [n.startswith("wing[") for n in truth.surface_names], 1.25, 1.0))
     fj.save_aircraft(wrong, start, name="c172-off", cruise_speed=55.0, cruise_altitude=1000.0)
+    fitted, png = tmp_path / "fitted.toml", tmp_path / "fit.png"
     code = main(["--x64", "fit", str(start), str(files[0]), str(files[1]), "--fit",
-                 "wing*.c0", "--steps", "15", "--validate", str(files[2]), "--horizon", "2",
-                 "4"])
+                 "wing*.c0", "--fit", "prop.J0", "--steps", "15", "--validate", str(files[2]),
+                 "--horizon", "2", "4", "--out", str(fitted), "--plot", str(png)])
     assert code == 0
-    out = capsys.readouterr().out
+    text = capsys.readouterr()
+    out = text.out
+    assert "wing*.c0" in out and "prop.J0" in out and "std error" in out and "status:" in out
+    assert "loss" in text.err and "|grad|" in text.err
+    assert fj.load_aircraft(fitted).aircraft.n_surfaces == truth.n_surfaces
+    assert png.stat().st_size > 10_000
     assert "held-out prediction error" in out
     rows = [ln for ln in out.splitlines() if ln.startswith("flight2.csv")]
     assert [ln.split()[1] for ln in rows] == ["2s", "4s"]

@@ -239,6 +239,10 @@ def _rated(ac):
     return eqx.tree_at(lambda a: a.surfaces.rate_factor, ac, k)
 
 
+# in the slow set (the suite's time): the default run's control-slipstream test below has
+# these rate factors too (values, the tangent along every coefficient, the gradient with
+# respect to the rate factors and the state)
+@pytest.mark.slow
 def test_the_rate_factor_kernel_equals_the_oracle_in_value_and_both_modes():
     """The C172-like with rate factors (and the slipstream: both columns of the surface
     matrix at once): values, the tangent along the state and every coefficient (the rate
@@ -263,13 +267,14 @@ def _controlled(ac):
 
 
 def test_the_control_slipstream_kernel_equals_the_oracle_in_value_and_both_modes():
-    """The C172-like with the whole-surface slipstream and the control slipstream on the
-    tail (the kernel's extra elements): values, the tangent along the state and every
-    coefficient (the control slipstream's included), and the gradient with respect to
-    the control slipstream coefficients, the control gains and the state."""
-    washed = _washed(_with_governor(_config("c172")))
-    _term_equals_oracle(_controlled(washed), washed, "control_slipstream", 17,
-                        "control slipstream", lambda g: g.surfaces.control_gain)
+    """The C172-like with every surface term of flightjax at once: the whole-surface
+    slipstream, the rate factors and the control slipstream on the tail (the kernel's
+    extra elements): values, the tangent along the state and every coefficient (the
+    terms' included), and the gradient with respect to the control slipstream
+    coefficients, the rate factors and the state."""
+    rated = _rated(_washed(_with_governor(_config("c172"))))
+    _term_equals_oracle(_controlled(rated), rated, "control_slipstream", 17,
+                        "control slipstream", lambda g: g.surfaces.rate_factor)
 
 
 @pytest.mark.parametrize("fleet", [False, True])
