@@ -32,6 +32,19 @@ jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_platforms", "cpu")
 
 
+#: The test files with the longest tests (gradient compiles, fits), collected first: the
+#: run ends when its slowest worker does, and a long test left for the end keeps one
+#: worker busy while the other idles (longest first). Each file's own order is kept.
+_LONGEST_FIRST = ("test_parallel.py", "test_kernel_oracle.py", "test_fit.py",
+                  "test_yasim_propulsion.py", "test_control_slipstream.py", "test_flight.py",
+                  "test_yasim_solver.py", "test_cli.py", "test_nan_sweep.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    rank = {name: i for i, name in enumerate(_LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable
+
+
 def _merge_counts(into, counts):
     for name, n in counts.items():
         into[name] = into.get(name, 0) + int(n)

@@ -107,7 +107,10 @@ def test_one_aircraft_equals_the_oracle_in_value_and_both_modes(name):
                                atol=RTOL * float(np.max(np.abs(go_c0))))
 
 
-@pytest.mark.parametrize("fleet", [False, True])
+# the shared layout in the slow set (the suite's time): its values against the one-aircraft
+# kernel are tests/test_parallel.py's, its gradients through simulate_batch against
+# simulate's test_parallel.py's checkpointing test and the forward-mode test below
+@pytest.mark.parametrize("fleet", [pytest.param(False, marks=pytest.mark.slow), True])
 def test_batched_kernel_equals_the_oracle_in_value_and_both_modes(fleet):
     """The kernel in the batch layout (lanes last; the aircraft shared or per aircraft)
     against ``vmap`` of the oracle, in value, jvp and vjp with respect to the states."""
@@ -144,7 +147,7 @@ def test_batched_kernel_equals_the_oracle_in_value_and_both_modes(fleet):
 
 def test_forward_mode_through_simulate_batch_matches_grad_and_finite_differences():
     """``jax.jvp`` and ``jax.jacfwd`` through :func:`flightjax.simulate_batch` (a shared
-    C172-like aircraft, constant controls, 4 aircraft) equal ``jax.grad`` and central
+    C172-like aircraft, constant controls, 4 aircraft) equal ``jax.jacrev`` and central
     differences of the final altitudes with respect to the wing's c0 scale."""
     ac = _config("c172")
     r = fj.trim(ac, 55.0, 1000.0)
@@ -160,12 +163,10 @@ def test_forward_mode_through_simulate_batch_matches_grad_and_finite_differences
     _, t = jax.jvp(heights, (1.0,), (1.0,))
     jf = jax.jacfwd(heights)(1.0)
     jr = jax.jacrev(heights)(1.0)
-    g0 = jax.grad(lambda k: heights(k)[0])(1.0)
     h = 1e-5
     fd = (heights(1.0 + h) - heights(1.0 - h)) / (2 * h)
     np.testing.assert_allclose(t, jf, rtol=1e-12)
     np.testing.assert_allclose(jf, jr, rtol=1e-10)
-    np.testing.assert_allclose(jf[0], g0, rtol=1e-10)
     # central differences: O(h^2) truncation and ~1e-16 |height| / h rounding (~1e-8)
     np.testing.assert_allclose(jf, fd, rtol=1e-5, atol=1e-6)
     assert np.all(np.abs(np.asarray(jf)) > 1e-3)

@@ -194,12 +194,17 @@ def test_simulate_batch_matches_simulate():
     _assert_close(jax.tree.map(lambda x: x[0], out1), ref1, rtol=1e-11, what="single")
 
 
-def test_gradient_with_checkpointing_matches_simulate():
+def _c172_batch_and_target(B=3, n=60):
     ac = _config("c172")
     r = fj.trim(ac, 55.0, 1000.0)
-    B, n = 3, 60
     states = jax.tree.map(lambda x: jnp.broadcast_to(x, (B,) + x.shape), r.state)
     target = fj.simulate(ac, r.state, 0.01, n, controls=r.controls).p_w + 0.5
+    return ac, r, states, target
+
+
+def test_gradient_with_checkpointing_matches_simulate():
+    n = 60
+    ac, r, states, target = _c172_batch_and_target(n=n)
 
     def loss_batch(c0, every):
         a = eqx.tree_at(lambda a: a.surfaces.c0, ac, c0)
@@ -214,11 +219,15 @@ def test_gradient_with_checkpointing_matches_simulate():
     g_ref = jax.grad(loss_ref)(ac.surfaces.c0)
     # checkpointed every 10 steps (the gradient through simulate_batch without
     # checkpointing is test_kernel_oracle's forward-mode/grad/finite-difference test)
-    for every in (10,):
-        g = jax.grad(loss_batch)(ac.surfaces.c0, every)
-        np.testing.assert_allclose(g, g_ref, rtol=1e-10, atol=1e-12 * np.max(np.abs(g_ref)))
-
+    g = jax.grad(loss_batch)(ac.surfaces.c0, 10)
+    np.testing.assert_allclose(g, g_ref, rtol=1e-10, atol=1e-12 * np.max(np.abs(g_ref)))
     # a loss on the last state only (save_every = n_steps): segments inside the interval
+    _assert_last_state_gradients(ac, r, states, target, n, (6,))
+
+
+def _assert_last_state_gradients(ac, r, states, target, n, everies):
+    """The gradient of a loss on the last state (save_every = n) through simulate_batch,
+    checkpointed every `everies` steps, equals simulate's."""
     def last_batch(c0, every):
         a = eqx.tree_at(lambda a: a.surfaces.c0, ac, c0)
         t = fj.simulate_batch(a, states, 0.01, n, controls=r.controls, save_every=n,
@@ -231,9 +240,15 @@ def test_gradient_with_checkpointing_matches_simulate():
                          - target[-1]) ** 2)
 
     g_ref = jax.grad(last_ref)(ac.surfaces.c0)
-    for every in (6, n):
+    for every in everies:
         g = jax.grad(last_batch)(ac.surfaces.c0, every)
         np.testing.assert_allclose(g, g_ref, rtol=1e-10, atol=1e-12 * np.max(np.abs(g_ref)))
+
+
+@pytest.mark.slow  # the suite's time: one segment of the whole horizon (the default run: 6)
+def test_gradient_of_the_last_state_with_one_checkpoint_segment():
+    n = 60
+    _assert_last_state_gradients(*_c172_batch_and_target(n=n), n, (n,))
 
 
 def test_checkpointed_gradient_memory_grows_like_the_root_of_the_horizon():
