@@ -1,5 +1,6 @@
 """Shared test helpers: tolerances by dtype, and small reference bodies."""
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -21,6 +22,15 @@ def principal_body(moments=(1.0, 2.0, 3.0)):
     a, b, c = np.sqrt([a2, b2, c2])
     pos = np.array([[a, 0, 0], [-a, 0, 0], [0, b, 0], [0, -b, 0], [0, 0, c], [0, 0, -c]])
     return fj.Aircraft.from_masses(np.ones(6), pos)
+
+
+def assert_identical_trees(a, b):
+    """`a` and `b` (e.g. an aircraft and the same one saved and loaded back) have the same
+    pytree structure and bit-identical leaves: a config writes every float as its shortest
+    exact repr, and reading it back is not a computation (no compiled program)."""
+    assert jax.tree.structure(a) == jax.tree.structure(b)
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
 
 
 #: Counts recorded by the reliability tests (states tried, corruptions tried, kills

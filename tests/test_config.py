@@ -11,6 +11,8 @@ import flightjax as fj
 from flightjax._io.config import ConfigError, format_aircraft, load_aircraft, parse_aircraft
 from flightjax._io.config_schema import SCHEMA, reference_markdown
 
+from .helpers import assert_identical_trees
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 CONFIGS = sorted((ROOT / "configs").glob("*.toml"))
 C172 = (ROOT / "configs" / "c172.toml").read_text()
@@ -38,10 +40,7 @@ def test_round_trip_is_exact(path, tmp_path):
     cfg = load_aircraft(path)
     text = format_aircraft(cfg)
     back = parse_aircraft(text)
-    a, b = cfg.aircraft, back.aircraft
-    assert jax.tree.structure(a) == jax.tree.structure(b)
-    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
-        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    assert_identical_trees(cfg.aircraft, back.aircraft)
     assert back.name == cfg.name and back.cruise_speed == cfg.cruise_speed
     fj.save_aircraft(cfg, tmp_path / "x.toml")
     assert (tmp_path / "x.toml").read_text() == text

@@ -22,11 +22,19 @@ from flightjax._identification.parameters import Param, ParameterSpace
 from flightjax._identification.twin import SENSOR_NOISE, synthetic_flight
 from flightjax._physics import derivative as bk
 from flightjax._physics.controls import SURFACE_CHANNELS
-from flightjax._physics.engine import stack_engines
 from flightjax._physics.propeller import slipstream_speed
 from flightjax._physics.surface import with_control_slipstream_term, with_slipstream_term
 
+from .helpers import assert_identical_trees
 from .test_parallel import _assert_close
+from .test_slipstream import (
+    SINGULAR_POINTS,
+    TAIL_V,
+    _deriv,
+    _flight_state,
+    _tail_aircraft,
+    tail_force,
+)
 from .yasim_helpers import SYNTHETIC, load_text
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -62,15 +70,8 @@ def _loads(ac, state, controls):
     return np.concatenate([np.asarray(ld.force_b), np.asarray(ld.torque_b)])
 
 
-def _deriv(ac, s, c):
-    return fj.state_derivative(ac, ac.mass_properties(), s, c, jnp.zeros(3))
-
-
-def _flight_state(ac, v_b=(50.0, 1.5, 4.0), omega=(0.05, -0.03, 0.02), prop=230.0):
-    return fj.State(p_w=jnp.array([0.0, 0.0, -800.0]), v_w=jnp.asarray(v_b),
-                    q_wb=jnp.array([1.0, 0.0, 0.0, 0.0]), omega_b=jnp.asarray(omega),
-                    prop_omega=jnp.full(ac.n_propellers, prop),
-                    prop_pitch=jnp.zeros(ac.n_propellers))
+#: The flight state's body velocity in this file's checks, m/s (sideslip and an angle).
+V_B = (50.0, 1.5, 4.0)
 
 
 def _scale(x):
@@ -87,7 +88,7 @@ def test_the_increment_is_the_deflections_force_in_the_washed_flow(c172, k_s, k_
     Sideslip, rates and a stalled-free angle of attack make the surfaces' flows differ
     from the propeller axis; float64, so agreement to rounding."""
     tail = _is(c172, "htail", "fin")
-    s = _flight_state(c172)
+    s = _flight_state(c172, V_B)
     deflected = fj.Controls(throttle=0.8, elevator=-0.3, rudder=0.4, aileron=0.0)
     rest = fj.Controls(throttle=0.8)
     on = _with(c172, slipstream=np.where(tail, k_s, 0.0), control=k_c)
@@ -104,47 +105,25 @@ def test_the_increment_is_the_deflections_force_in_the_washed_flow(c172, k_s, k_
                                atol=_scale(want))
 
 
-def _tail_aircraft(control_slipstream):
-    """Masses, a propeller at the nose and one flat tail on its axis with an elevator."""
-    prop = fj.Propeller.from_cruise(50.0, 250.0, power_cruise=40e3, radius=0.6,
-                                    density_cruise=1.225, inertia=1.0,
-                                    position_b=(2.0, 0.0, 0.0))
-    tail = fj.Surface.from_axes((-4.0, 0.0, 0.0), (1.0, 0.0, 0.0), (0.0, 0.0, -1.0), c0=0.2,
-                                cz=5.0, control_gain=(0.3, 0.0, 0.0, 0.0),
-                                control_slipstream=control_slipstream)
-    return fj.Aircraft.from_masses(
-        [300.0, 300.0, 100.0], [[1.0, 0.0, 0.0], [-1.0, 0.5, 0.0], [0.0, -0.5, 0.3]],
-        surfaces=fj.Surface.stack([tail]), propellers=fj.Propeller.stack([prop]),
-        engines=stack_engines([fj.PistonEngine(power_sl=60e3)]))
-
-
 def test_on_the_axis_the_deflection_gains_the_slipstreams_dynamic_pressure():
     """JSBSim's c172p structure: at zero angle on the propeller's axis the undeflected
     tail's force is unchanged and the deflection's increment scales with
     ``((V + k 2 v_i) / V)^2`` (the force law is homogeneous of degree 2 in the flow)."""
-    V = 40.0
-    state = fj.State(p_w=jnp.array([0.0, 0.0, -500.0]), v_w=jnp.array([V, 0.0, 0.0]),
-                     q_wb=jnp.array([1.0, 0.0, 0.0, 0.0]), omega_b=jnp.zeros(3),
-                     prop_omega=jnp.array([240.0]), prop_pitch=jnp.zeros(1))
+    V = TAIL_V
     rest, up = fj.Controls(throttle=0.8), fj.Controls(throttle=0.8, elevator=0.5)
 
-    def tail_force(k, c):
-        ac = _tail_aircraft(k)
-        mp = ac.mass_properties()
-        total = fj.aircraft_loads(ac, mp, state, c, jnp.zeros(3))
-        pl = fj.propulsion_loads(ac.propellers, ac.engines, state.prop_omega,
-                                 state.prop_pitch, jnp.array([-V, 0.0, 0.0]), jnp.zeros(3),
-                                 mp.cg_b, total.density, 0.8, 0.0, 0.0)
-        return np.asarray(total.force_b - pl.force_b), float(pl.thrust[0]), float(total.density)
+    def tail_with(k):
+        return _tail_aircraft(control_gain=(0.3, 0.0, 0.0, 0.0), control_slipstream=k)
 
-    f_rest, thrust, rho = tail_force(None, rest)
+    f_rest, thrust, rho = tail_force(tail_with(None), rest)
     dv = float(slipstream_speed(thrust, V, rho, 0.6))
     assert dv > 1.0
-    f_up, _, _ = tail_force(None, up)
+    f_up, _, _ = tail_force(tail_with(None), up)
     assert abs(f_up[2] - f_rest[2]) > 10.0            # the elevator makes a normal force
     for k in (1.0, 0.5):
-        np.testing.assert_allclose(tail_force(k, rest)[0], f_rest, rtol=1e-13, atol=1e-12)
-        inc = tail_force(k, up)[0] - f_rest
+        np.testing.assert_allclose(tail_force(tail_with(k), rest)[0], f_rest, rtol=1e-13,
+                                   atol=1e-12)
+        inc = tail_force(tail_with(k), up)[0] - f_rest
         np.testing.assert_allclose(inc, (f_up - f_rest) * ((V + k * dv) / V) ** 2,
                                    rtol=1e-12, atol=1e-10)
 
@@ -178,7 +157,7 @@ def test_check_grads_in_both_modes(c172):
     ac = _with(c172, control=0.6)
     tail = jnp.asarray(np.flatnonzero(_is(c172, "htail", "fin")))
     c = fj.Controls(throttle=0.7, elevator=-0.2, rudder=0.1)
-    base = _flight_state(ac)
+    base = _flight_state(ac, V_B)
 
     def f(k, gain, v_b, prop):
         a = eqx.tree_at(lambda a: (a.surfaces.control_slipstream, a.surfaces.control_gain),
@@ -196,18 +175,14 @@ def test_check_grads_in_both_modes(c172):
     assert np.all(np.isfinite(g)) and np.max(np.abs(g)) > 1e-3
 
 
-@pytest.mark.parametrize("case", ["at rest, stopped", "static run-up", "windmilling",
-                                  "tail first"])
+@pytest.mark.parametrize("case", list(SINGULAR_POINTS))
 def test_finite_gradients_at_the_singular_points(c172, case):
     """The slipstream's singular points (docs/model.md, section 7: zero thrust at zero
     airspeed, V = 0, negative thrust, V < 0), with the elevator deflected: the
     derivative's gradients with respect to the state and the coefficients are finite in
     both modes."""
     ac = _with(c172, control=0.8)
-    v, prop, throttle = {"at rest, stopped": ((0.0, 0.0, 0.0), 0.0, 0.0),
-                         "static run-up": ((0.0, 0.0, 0.0), 250.0, 1.0),
-                         "windmilling": ((60.0, 0.0, 2.0), 30.0, 0.0),
-                         "tail first": ((-20.0, 0.0, 0.0), 200.0, 0.5)}[case]
+    v, prop, throttle = SINGULAR_POINTS[case]
     s = _flight_state(ac, v, (0.0, 0.0, 0.0), prop)
     c = fj.Controls(throttle=throttle, elevator=0.3, rudder=-0.2)
 
@@ -303,10 +278,7 @@ def test_config_keys_errors_and_round_trip(c172):
     assert np.all(k[htail] == 0.9) and np.all(k[~htail] == 0.0)
     saved = fj.format_aircraft(ac)
     assert saved.count("control_slipstream = ") == htail.sum()
-    back = fj.parse_aircraft(saved).aircraft
-    assert jax.tree.structure(back) == jax.tree.structure(ac)
-    for a, b in zip(jax.tree.leaves(ac), jax.tree.leaves(back), strict=True):
-        np.testing.assert_array_equal(a, b)
+    assert_identical_trees(fj.parse_aircraft(saved).aircraft, ac)
     for bad, msg in (("-0.5", r"wing\[1\]\.control_slipstream: must be >= 0, got -0\.5"),
                      ("nan", r"wing\[1\]\.control_slipstream: must be finite, got nan")):
         with pytest.raises(fj.ConfigError, match=msg):

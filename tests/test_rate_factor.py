@@ -15,6 +15,8 @@ import flightjax as fj
 from flightjax._physics import derivative as bk
 from flightjax._physics.surface import with_rate_term
 
+from .helpers import assert_identical_trees
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
@@ -121,10 +123,7 @@ def test_config_rate_factor_keys_errors_and_round_trip(c172):
     k = np.asarray(ac.surfaces.rate_factor)
     htail = np.array([n.startswith("htail") for n in ac.surface_names])
     assert np.all(k[htail] == 1.5) and np.all(k[~htail] == 1.0)
-    back = fj.parse_aircraft(fj.format_aircraft(ac)).aircraft
-    assert jax.tree.structure(back) == jax.tree.structure(ac)
-    for a, b in zip(jax.tree.leaves(ac), jax.tree.leaves(back), strict=True):
-        np.testing.assert_array_equal(a, b)
+    assert_identical_trees(fj.parse_aircraft(fj.format_aircraft(ac)).aircraft, ac)
     for bad, msg in (("-0.5", r"wing\[1\]\.rate_factor: must be >= 0, got -0\.5"),
                      ("nan", r"wing\[1\]\.rate_factor: must be finite, got nan")):
         with pytest.raises(fj.ConfigError, match=msg):

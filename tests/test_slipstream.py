@@ -24,6 +24,7 @@ from flightjax._physics.engine import stack_engines
 from flightjax._physics.propeller import slipstream_speed
 from flightjax._physics.surface import with_slipstream_term
 
+from .helpers import assert_identical_trees
 from .test_parallel import _assert_close
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -89,44 +90,50 @@ def test_induced_velocity_is_momentum_theory():
     assert float(slipstream_speed(t, V, rho, r)) == pytest.approx(t / (rho * A * V), rel=1e-12)
 
 
-def _tail_aircraft(slipstream):
-    """Two masses, a propeller at the nose and one flat tail surface on its axis."""
+def _tail_aircraft(**tail_coefficients):
+    """Masses, a propeller at the nose and one flat tail surface on its axis (with
+    `tail_coefficients`, e.g. its ``slipstream``)."""
     prop = fj.Propeller.from_cruise(50.0, 250.0, power_cruise=40e3, radius=0.6,
                                     density_cruise=1.225, inertia=1.0,
                                     position_b=(2.0, 0.0, 0.0))
     tail = fj.Surface.from_axes((-4.0, 0.0, 0.0), (1.0, 0.0, 0.0), (0.0, 0.0, -1.0), c0=0.2,
-                                cz=5.0, slipstream=slipstream)
+                                cz=5.0, **tail_coefficients)
     return fj.Aircraft.from_masses(
         [300.0, 300.0, 100.0], [[1.0, 0.0, 0.0], [-1.0, 0.5, 0.0], [0.0, -0.5, 0.3]],
         surfaces=fj.Surface.stack([tail]), propellers=fj.Propeller.stack([prop]),
         engines=stack_engines([fj.PistonEngine(power_sl=60e3)]))
 
 
+#: The airspeed of :func:`tail_force`'s state, m/s.
+TAIL_V = 40.0
+
+
+def tail_force(ac, controls):
+    """(the force on `ac`'s surfaces N (3,), its propeller's thrust N, the density) in
+    level flight at :data:`TAIL_V` m/s, 500 m, its propeller at 240 rad/s: the loads less
+    the propulsion's (same throttle as `controls`)."""
+    state = fj.State(p_w=jnp.array([0.0, 0.0, -500.0]), v_w=jnp.array([TAIL_V, 0.0, 0.0]),
+                     q_wb=jnp.array([1.0, 0.0, 0.0, 0.0]), omega_b=jnp.zeros(3),
+                     prop_omega=jnp.array([240.0]), prop_pitch=jnp.zeros(1))
+    mp = ac.mass_properties()
+    total = fj.aircraft_loads(ac, mp, state, controls, jnp.zeros(3))
+    pl = fj.propulsion_loads(ac.propellers, ac.engines, state.prop_omega, state.prop_pitch,
+                             jnp.array([-TAIL_V, 0.0, 0.0]), jnp.zeros(3), mp.cg_b,
+                             total.density, controls.throttle, 0.0, 0.0)
+    return np.asarray(total.force_b - pl.force_b), float(pl.thrust[0]), float(total.density)
+
+
 def test_a_washed_tail_gains_the_slipstreams_dynamic_pressure():
     """At zero angle on the propeller axis the tail's force scales with ``((V + 2 v_i) /
     V)^2`` at its point, ``2 v_i`` from the propeller's own thrust; half the coefficient
     gains half the velocity."""
-    V = 40.0
-    state = fj.State(p_w=jnp.array([0.0, 0.0, -500.0]), v_w=jnp.array([V, 0.0, 0.0]),
-                     q_wb=jnp.array([1.0, 0.0, 0.0, 0.0]), omega_b=jnp.zeros(3),
-                     prop_omega=jnp.array([240.0]), prop_pitch=jnp.zeros(1))
-    c = fj.Controls(throttle=0.8)
-
-    def tail_force(k):
-        ac = _tail_aircraft(k)
-        mp = ac.mass_properties()
-        total = fj.aircraft_loads(ac, mp, state, c, jnp.zeros(3))
-        pl = fj.propulsion_loads(ac.propellers, ac.engines, state.prop_omega,
-                                 state.prop_pitch, jnp.array([-V, 0.0, 0.0]), jnp.zeros(3),
-                                 mp.cg_b, total.density, 0.8, 0.0, 0.0)
-        return np.asarray(total.force_b - pl.force_b), float(pl.thrust[0]), float(total.density)
-
-    f0, thrust, rho = tail_force(None)
+    V, c = TAIL_V, fj.Controls(throttle=0.8)
+    f0, thrust, rho = tail_force(_tail_aircraft(), c)
     assert thrust > 100
     dv = float(slipstream_speed(thrust, V, rho, 0.6))
     assert dv > 1.0
-    f1, _, _ = tail_force(1.0)
-    f_half, _, _ = tail_force(0.5)
+    f1, _, _ = tail_force(_tail_aircraft(slipstream=1.0), c)
+    f_half, _, _ = tail_force(_tail_aircraft(slipstream=0.5), c)
     assert f0[0] < 0 and np.allclose(f0[1:], 0, atol=1e-12)
     assert f1[0] / f0[0] == pytest.approx(((V + dv) / V) ** 2, rel=1e-13)
     assert f_half[0] / f0[0] == pytest.approx(((V + dv / 2) / V) ** 2, rel=1e-13)
@@ -170,17 +177,21 @@ def test_the_induced_velocity_has_finite_gradients_at_its_singular_points(thrust
         assert all(np.isfinite(float(x)) for x in g), (thrust, v, g)
 
 
-@pytest.mark.parametrize("case", ["at rest, stopped", "static run-up", "windmilling",
-                                  "tail first"])
+#: The slipstream's singular points (docs/model.md, section 7): body velocity m/s,
+#: propeller speed rad/s, throttle.
+SINGULAR_POINTS = {"at rest, stopped": ((0.0, 0.0, 0.0), 0.0, 0.0),
+                   "static run-up": ((0.0, 0.0, 0.0), 250.0, 1.0),
+                   "windmilling": ((60.0, 0.0, 2.0), 30.0, 0.0),
+                   "tail first": ((-20.0, 0.0, 0.0), 200.0, 0.5)}
+
+
+@pytest.mark.parametrize("case", list(SINGULAR_POINTS))
 def test_the_derivative_has_finite_gradients_at_the_singular_points(c172, case):
     """Zero thrust at zero airspeed, a static run-up (V = 0), a windmilling propeller
     (negative thrust), flying backwards: the state derivative's gradients with respect
     to the state and the slipstream coefficients are finite in both modes."""
     ac = _washed(c172)
-    v, prop, throttle = {"at rest, stopped": ((0.0, 0.0, 0.0), 0.0, 0.0),
-                         "static run-up": ((0.0, 0.0, 0.0), 250.0, 1.0),
-                         "windmilling": ((60.0, 0.0, 2.0), 30.0, 0.0),
-                         "tail first": ((-20.0, 0.0, 0.0), 200.0, 0.5)}[case]
+    v, prop, throttle = SINGULAR_POINTS[case]
     s = _flight_state(ac, v, (0.0, 0.0, 0.0), prop)
     c = fj.Controls(throttle=throttle)
 
@@ -269,10 +280,7 @@ def test_config_slipstream_keys_errors_and_round_trip(c172):
     k = np.asarray(ac.surfaces.slipstream)
     htail = np.array([n.startswith("htail") for n in ac.surface_names])
     assert np.all(k[htail] == 0.8) and np.all(k[~htail] == 0.0)
-    back = fj.parse_aircraft(fj.format_aircraft(ac)).aircraft
-    assert jax.tree.structure(back) == jax.tree.structure(ac)
-    for a, b in zip(jax.tree.leaves(ac), jax.tree.leaves(back), strict=True):
-        np.testing.assert_array_equal(a, b)
+    assert_identical_trees(fj.parse_aircraft(fj.format_aircraft(ac)).aircraft, ac)
     # given as 0: the term is on (so that it can be fitted), the dynamics are the config's
     zero = fj.parse_aircraft(text.replace("lift_slope = 2.6 ", "slipstream = 0.0\n"
                                           "lift_slope = 2.6 ")).aircraft

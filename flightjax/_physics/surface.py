@@ -467,7 +467,7 @@ class Surface(eqx.Module):
         if len(shapes) != 1:
             raise val.InputError(f"Surface.stack: surfaces have different batch shapes {shapes}")
         flags = {f: any(getattr(s, f) for s in surfaces)
-                 for f in ("extended", "slipstream_term", "rate_term")}
+                 for f in STATIC_FIELDS if f != "control_slipstream_term"}
         # the control slipstream is evaluated for the surfaces that have it, by index
         flags["control_slipstream_term"] = tuple(
             i for i, s in enumerate(surfaces) if s.control_slipstream_term)
