@@ -43,6 +43,17 @@ def concrete_jit(fn, *args, **static):
     return _JITTED[key](*args, **static)
 
 
+def host_or_traced(x, dtype):
+    """`x` as an array of `dtype`: a NumPy array when concrete (for arguments passed
+    straight to a compiled program, which transfers them in one go: an eager ``jnp``
+    operation costs a dispatch of its own, tens of microseconds each, and one
+    aircraft's call of :func:`flightjax.simulate` made about 36), a ``jnp`` array
+    under a trace."""
+    if is_concrete(x):
+        return np.asarray(x, dtype)
+    return jnp.asarray(x, dtype)
+
+
 def float_dtype():
     """The default float dtype: float32, or float64 when JAX's x64 mode is on."""
     return jnp.result_type(float)

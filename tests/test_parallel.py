@@ -317,6 +317,9 @@ def test_polar_batch_equals_polar_and_does_not_retrace_for_new_values():
     (dict(wind_w=jnp.ones((2, 3))), r"wind_w: expected shape"),
     (dict(dt=-0.1), "dt: must be > 0"),
     (dict(devices=0), "devices: must be between 1"),
+    (dict(controls={"throttle": 1.0}), "controls: expected a Controls, got dict"),
+    (dict(controls=fj.Controls(elevator=np.full((4, 10), np.inf))),
+     r"controls.elevator\[0, 0\]: must be finite, got inf"),
 ])
 def test_bad_inputs_raise(kwargs, match):
     ac = _config("uav")
@@ -378,6 +381,16 @@ _SHARDED = textwrap.dedent("""
     assert batch_mesh().devices.size == 4
     default = fj.simulate_batch(ac, states, 0.01, n, controls=r.controls)
     assert len(default.p_w.sharding.device_set) == 4
+    # inputs from anywhere: host (NumPy) arrays are left to the compiled call, arrays
+    # committed to another device are moved to the mesh; the same rollout (to rounding:
+    # other partitions are other programs, as above)
+    host = jax.tree.map(np.asarray, states)
+    elsewhere = jax.device_put(states, jax.devices()[3])
+    for s_in, devs in ((host, 4), (host, 1), (elsewhere, 2), (elsewhere, [jax.devices()[1]])):
+        o = fj.simulate_batch(ac, s_in, 0.01, n, controls=r.controls, devices=devs)
+        assert len(o.p_w.sharding.device_set) == (devs if isinstance(devs, int) else 1)
+        np.testing.assert_allclose(o.p_w, default.p_w, rtol=1e-12,
+                                   atol=1e-12 * np.abs(default.p_w).max())
     # an odd batch is padded to the devices and cut back
     odd = fj.simulate_batch(ac, jax.tree.map(lambda x: x[:13], states), 0.01, n,
                             controls=r.controls, devices=4)

@@ -158,7 +158,37 @@ def test_bad_simulate_inputs_raise_before_tracing():
         fj.simulate(ac, good, 0.01, 10, controls=fj.Controls(throttle=jnp.ones(3)))
     with pytest.raises(fj.InputError, match=r"wind_w\[0\]: must be finite"):
         fj.simulate(ac, good, 0.01, 10, wind_w=[np.nan, 0, 0])
+    with pytest.raises(fj.InputError, match=r"controls.elevator\[4\]: must be finite"):
+        fj.simulate(ac, good, 0.01, 10, controls=fj.Controls(
+            elevator=np.where(np.arange(10) == 4, np.nan, 0.0)))
+    with pytest.raises(fj.InputError, match="controls: expected a Controls, got dict"):
+        fj.simulate(ac, good, 0.01, 10, controls={"throttle": 1.0})
     assert eqx.debug.get_num_traces(rollout) == n
+
+
+def test_host_and_device_inputs_give_one_program_and_the_same_rollout():
+    """Concrete inputs stay NumPy arrays until the compiled program transfers them (no eager
+    JAX operation per call): NumPy, Python and JAX inputs give the same rollout, from one
+    compiled program, and a rollout inside ``jit`` (traced inputs) the same values."""
+    ac = fj.load_aircraft(CONFIGS / "uav.toml").aircraft
+    r = fj.trim(ac, 16.0, 100.0)
+    n = 8
+    elevator = np.asarray(r.controls.elevator) + 0.02 * np.sin(np.arange(n))
+    ref = fj.simulate(ac, r.state, 0.01, n, controls=eqx.tree_at(
+        lambda c: c.elevator, r.controls, jnp.asarray(elevator)), wind_w=jnp.ones(3))
+    traces = eqx.debug.get_num_traces(rollout)
+    host = fj.simulate(ac, jax.tree.map(np.asarray, r.state), np.asarray(0.01), n,
+                       controls=eqx.tree_at(lambda c: c.elevator, r.controls, elevator),
+                       wind_w=[1.0, 1.0, 1.0])
+    assert eqx.debug.get_num_traces(rollout) == traces
+    inside = jax.jit(lambda s, e, w: fj.simulate(
+        ac, s, 0.01, n, controls=eqx.tree_at(lambda c: c.elevator, r.controls, e),
+        wind_w=w))(r.state, jnp.asarray(elevator), jnp.ones(3))
+    for k in ("p_w", "v_w", "q_wb", "omega_b", "prop_omega"):
+        np.testing.assert_array_equal(getattr(host, k), getattr(ref, k))
+        # a different program (the outer jit): equal to rounding, 8 steps of 10 ms
+        np.testing.assert_allclose(getattr(inside, k), getattr(ref, k), rtol=1e-12,
+                                   atol=1e-12 * float(np.abs(getattr(ref, k)).max() + 1))
 
 
 def test_derivatives_with_respect_to_every_input_in_both_modes():

@@ -9,7 +9,7 @@ import jax.numpy as jnp
 
 from .._validation import as_array
 
-__all__ = ["Controls", "SURFACE_CHANNELS", "ENGINE_DEFAULTS", "surface_inputs"]
+__all__ = ["Controls", "SURFACE_CHANNELS", "ENGINE_DEFAULTS", "surface_inputs", "checked_fields"]
 
 #: Order of the control channels that surfaces can be tied to (``Surface.control_gain``).
 SURFACE_CHANNELS = ("elevator", "aileron", "rudder", "flaps")
@@ -27,6 +27,26 @@ def surface_inputs(channels: dict):
     return jnp.stack([channels["elevator"] + channels["elevator_trim"],
                       channels["aileron"] + channels["aileron_trim"],
                       channels["rudder"] + channels["rudder_trim"], channels["flaps"]])
+
+
+def checked_fields(controls: Controls | None, n_steps: int | None = None, *,
+                   host: bool = False) -> dict:
+    """The fields of `controls` (None: the defaults) by name, checked as
+    :meth:`Controls.validated` checks them: float arrays of the default dtype (NumPy arrays
+    for concrete values with `host`, for a compiled program's arguments: building a
+    :class:`Controls` converts every field with an eager ``jnp.asarray``), None fields
+    kept."""
+    fields = {}
+    for f in dataclasses.fields(Controls):
+        name = f.name
+        value = f.default if controls is None else getattr(controls, name)
+        if value is None:
+            fields[name] = None
+            continue
+        ndim = jnp.ndim(value)
+        shape = () if ndim == 0 else (n_steps,) if n_steps is not None else (None,)
+        fields[name] = as_array(f"controls.{name}", value, shape, host=host)
+    return fields
 
 
 def _optional_array(x):
@@ -108,16 +128,7 @@ class Controls(eqx.Module):
     def validated(self, n_steps: int | None = None) -> Controls:
         """Return a copy with float arrays of the default dtype, checking that every field
         is finite and either a scalar or of shape ``(n_steps,)``."""
-        fields = {}
-        for f in dataclasses.fields(self):
-            name, value = f.name, getattr(self, f.name)
-            if value is None:
-                fields[name] = None
-                continue
-            ndim = jnp.ndim(value)
-            shape = () if ndim == 0 else (n_steps,) if n_steps is not None else (None,)
-            fields[name] = as_array(f"controls.{name}", value, shape)
-        return Controls(**fields)
+        return Controls(**checked_fields(self, n_steps))
 
     def at(self, k) -> Controls:
         """The controls of step `k` of a time series (scalars pass through)."""

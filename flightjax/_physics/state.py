@@ -77,5 +77,5 @@ class State(eqx.Module):
                 raise InputError(
                     f"state.{name}: expected shape {shape}{extra}, got {jnp.shape(value)}"
                 )
-            as_array(f"state.{name}", value, shape)
+            as_array(f"state.{name}", value, shape, host=True)
         require_unit_quaternion("state.q_wb", self.q_wb)

@@ -40,7 +40,13 @@ from .._physics import derivative as dk
 from .._physics.aircraft import Aircraft
 from .._physics.controls import ENGINE_DEFAULTS, Controls
 from .._physics.state import State
-from .._validation import InputError, as_array, is_concrete, require_unit_quaternion
+from .._validation import (
+    InputError,
+    as_array,
+    host_or_traced,
+    is_concrete,
+    require_unit_quaternion,
+)
 from .devices import MIN_AIRCRAFT_PER_DEVICE, batch_mesh
 from .rollout import CONTROL_FIELDS, rollout
 
@@ -74,32 +80,34 @@ def _check_states(states: State, n_props: int) -> int:
             extra = " (one entry per propeller)" if name.startswith("prop_") else ""
             raise InputError(f"states.{name}: expected shape ({B}, {k}){extra}, got "
                              f"{jnp.shape(value)}")
-        as_array(f"states.{name}", value, (B, k))
+        as_array(f"states.{name}", value, (B, k), host=True)
     require_unit_quaternion("states.q_wb", states.q_wb)
     return int(B)
 
 
 def _controls_2d(controls: Controls | None, B: int, n_steps: int, dtype):
-    """Each control field as ``(b, t)``, ``b`` in {1, B}, ``t`` in {1, n_steps}."""
-    controls = Controls() if controls is None else controls
+    """Each control field as ``(b, t)``, ``b`` in {1, B}, ``t`` in {1, n_steps} (NumPy
+    arrays for concrete values: the compiled program transfers them)."""
+    if controls is not None and not isinstance(controls, Controls):
+        raise InputError(f"controls: expected a Controls, got {type(controls).__name__}")
     out = []
     for name in _CONTROL_FIELDS:
-        x = getattr(controls, name)
+        x = 0.0 if controls is None else getattr(controls, name)
         if x is None:  # one of YASim's controls, left at its default
             x = ENGINE_DEFAULTS[name]
         shape = jnp.shape(x)
         if len(shape) == 0:
-            x2 = jnp.reshape(jnp.asarray(x, dtype), (1, 1))
+            x2 = host_or_traced(x, dtype).reshape((1, 1))
         elif len(shape) == 1 and shape[0] == n_steps:
-            x2 = jnp.reshape(jnp.asarray(x, dtype), (1, n_steps))
+            x2 = host_or_traced(x, dtype).reshape((1, n_steps))
         elif len(shape) == 2 and shape[0] in (1, B) and shape[1] in (1, n_steps):
-            x2 = jnp.asarray(x, dtype)
+            x2 = host_or_traced(x, dtype)
         else:
             raise InputError(
                 f"controls.{name}: expected shape () (constant), ({n_steps},) (one series for "
                 f"the batch), ({B}, 1) (one constant per aircraft) or ({B}, {n_steps}), got "
                 f"{shape}")
-        as_array(f"controls.{name}", x2, x2.shape)
+        as_array(f"controls.{name}", x2, x2.shape, host=True)
         out.append(x2)
     return tuple(out)
 
@@ -107,18 +115,19 @@ def _controls_2d(controls: Controls | None, B: int, n_steps: int, dtype):
 def _wind_3d(wind_w, B: int, n_steps: int, dtype):
     """Wind as ``(b, t, 3)``, ``b`` in {1, B}, ``t`` in {1, n_steps}."""
     if wind_w is None:
-        return jnp.zeros((1, 1, 3), dtype)
+        return np.zeros((1, 1, 3), dtype)
     shape = np.shape(wind_w)
     if shape == (3,):
-        w = jnp.reshape(jnp.asarray(wind_w, dtype), (1, 1, 3))
+        w = host_or_traced(wind_w, dtype).reshape((1, 1, 3))
     elif shape == (n_steps, 3):
-        w = jnp.reshape(jnp.asarray(wind_w, dtype), (1, n_steps, 3))
+        w = host_or_traced(wind_w, dtype).reshape((1, n_steps, 3))
     elif len(shape) == 3 and shape[0] in (1, B) and shape[1] in (1, n_steps) and shape[2] == 3:
-        w = jnp.asarray(wind_w, dtype)
+        w = host_or_traced(wind_w, dtype)
     else:
         raise InputError(f"wind_w: expected shape (3,), ({n_steps}, 3), ({B}, 1, 3) or "
                          f"({B}, {n_steps}, 3), got {shape}")
-    return as_array("wind_w", w, w.shape)
+    as_array("wind_w", w, w.shape, host=True)
+    return w
 
 
 # --------------------------------------------------------------------------- the rollout
@@ -200,9 +209,34 @@ def _put(x, mesh: Mesh, spec):
 
 
 def _put_tree(tree, mesh: Mesh, specs):
-    """:func:`_put` every leaf of `tree`; `specs` is a prefix of it (one spec per subtree)."""
-    return jax.tree.map(lambda spec, sub: jax.tree.map(lambda x: _put(x, mesh, spec), sub),
-                        specs, tree, is_leaf=lambda x: isinstance(x, P))
+    """The leaves of `tree` placed on `mesh` with their specs (`specs` is a prefix of
+    `tree`: one spec per subtree), where the compiled program would not place them itself:
+    host values (NumPy arrays) and uncommitted arrays on a process's own devices are left
+    to its call, which transfers them in one go (a ``jax.device_put`` per leaf cost about
+    40 us each, 86 leaves for one aircraft); committed arrays placed otherwise are moved in
+    one ``jax.device_put``; in a multi-process run every process passes the same host value
+    and contributes its own shards. Traced leaves pass through."""
+    flat_specs = jax.tree.leaves(jax.tree.map(
+        lambda spec, sub: jax.tree.map(lambda _: spec, sub), specs, tree,
+        is_leaf=lambda x: isinstance(x, P)), is_leaf=lambda x: isinstance(x, P))
+    leaves, treedef = jax.tree.flatten(tree)
+    out = list(leaves)
+    moved, shardings = [], []
+    for i, (x, spec) in enumerate(zip(leaves, flat_specs, strict=True)):
+        if not is_concrete(x):
+            continue
+        sharding = NamedSharding(mesh, spec)
+        if not sharding.is_fully_addressable:
+            out[i] = _put(x, mesh, spec)
+        elif (isinstance(x, jax.Array) and x.committed
+              and not x.sharding.is_equivalent_to(sharding, x.ndim)):
+            moved.append(i)
+            shardings.append(sharding)
+    if moved:
+        for i, y in zip(moved, jax.device_put([leaves[i] for i in moved], shardings),
+                        strict=True):
+            out[i] = y
+    return jax.tree.unflatten(treedef, out)
 
 
 def simulate_batch(aircraft: Aircraft, states: State, dt, n_steps: int,
@@ -300,7 +334,7 @@ def simulate_batch(aircraft: Aircraft, states: State, dt, n_steps: int,
     args = (jax.tree.map(pad, aircraft) if batched_ac else aircraft,
             jax.tree.map(pad, states), dt,
             tuple(pad(x) if b else x for x, b in zip(ctrl, ctrl_batched, strict=True)),
-            pad(wind) if wind_batched else wind, jnp.ones((), dtype))
+            pad(wind) if wind_batched else wind, np.ones((), dtype))
     args = _put_tree(args, mesh, specs)
     out = fn(*args)
     return out if B_pad == B else jax.tree.map(lambda x: x[:B], out)

@@ -13,9 +13,9 @@ from jax.custom_derivatives import SymbolicZero
 
 from .._physics import derivative as dk
 from .._physics.aircraft import Aircraft
-from .._physics.controls import Controls
+from .._physics.controls import Controls, checked_fields
 from .._physics.state import State
-from .._validation import InputError, as_array, is_concrete
+from .._validation import InputError, as_array, host_or_traced, is_concrete
 from .health import Envelope, SimStatus, check_status
 from .integrator import rk4_step
 from .rollout import CONTROL_FIELDS, rollout
@@ -39,19 +39,23 @@ def rollout_inputs(aircraft: Aircraft, state0: State, dt, n_steps: int,
     if not isinstance(state0, State):
         raise InputError(f"state0: expected a State, got {type(state0).__name__}")
     state0.validate(aircraft.n_propellers)
-    dt = as_array("dt", dt, ())
+    # concrete inputs stay NumPy arrays until the compiled program transfers them: no
+    # eager JAX operation here (each is a dispatch of its own, docs/performance.md)
+    dt = as_array("dt", dt, (), host=True)
     if is_concrete(dt) and not float(dt) > 0:
         raise InputError(f"dt: must be > 0, got {float(dt)!r}")
-    controls = Controls() if controls is None else controls
-    controls = controls.validated(n_steps)
+    if controls is not None and not isinstance(controls, Controls):
+        raise InputError(f"controls: expected a Controls, got {type(controls).__name__}")
+    fields = checked_fields(controls, n_steps, host=True)
     dtype = state0.v_w.dtype
-    ctrl = tuple(None if (x := getattr(controls, f)) is None
-                 else jnp.reshape(jnp.asarray(x, dtype), (1, -1)) for f in CONTROL_FIELDS)
+    ctrl = tuple(None if (x := fields[f]) is None
+                 else host_or_traced(x, dtype).reshape((1, -1)) for f in CONTROL_FIELDS)
     if wind_w is None:
-        wind = jnp.zeros((1, 1, 3), dtype)
+        wind = np.zeros((1, 1, 3), dtype)
     else:
         shape = (3,) if np.ndim(wind_w) == 1 else (n_steps, 3)
-        wind = jnp.reshape(as_array("wind_w", wind_w, shape).astype(dtype), (1, -1, 3))
+        wind = host_or_traced(as_array("wind_w", wind_w, shape, host=True),
+                              dtype).reshape((1, -1, 3))
     return dt, ctrl, wind
 
 
@@ -106,8 +110,9 @@ _simulate = jax.jit(_simulate_impl, static_argnames=("n_steps", "unroll_stages")
 
 
 def _one(state0: State):
-    """The runtime 1.0 of :func:`flightjax._physics.layout.keep`, in the state's dtype."""
-    return jnp.ones((), jnp.result_type(state0.v_w))
+    """The runtime 1.0 of :func:`flightjax._physics.layout.keep`, in the state's dtype (a
+    NumPy scalar array: the compiled program's argument, not an eager JAX operation)."""
+    return np.ones((), jnp.result_type(state0.v_w))
 
 
 def simulate(aircraft: Aircraft, state0: State, dt, n_steps: int,
