@@ -38,6 +38,8 @@ from .propeller import Propeller
 
 __all__ = ["effective_J0", "pitch_rate"]
 
+_LN2 = 0.6931471805599453
+
 
 def effective_J0(propeller: Propeller, prop_pitch, prop_feather, pitch_command=0.0):
     """The effective ``J0`` (m, shape ()) of one propeller. (docs/model.md, equations 4.7,
@@ -53,11 +55,15 @@ def effective_J0(propeller: Propeller, prop_pitch, prop_feather, pitch_command=0
 
     **Returns:** () m, ``J0_eff`` of the module docstring.
     """
+    # in logs (the same values; one exp of the state per evaluation, the logs of the
+    # coefficients loop-invariant): log J0_gov = clip(log J0 + s, log J0_fine, log J0_coarse)
     f = jnp.clip(prop_feather, 0.0, 1.0)
-    J0_gov = jnp.clip(propeller.J0 * jnp.exp(prop_pitch), propeller.J0_fine, propeller.J0_coarse)
-    J0_manual = propeller.J0 * jnp.exp2(2.0 - 4.0 * jnp.clip(pitch_command, 0.0, 1.0))
-    J0_gov = where(propeller.manual_pitch > 0, J0_manual, J0_gov)
-    return jnp.exp((1.0 - f) * jnp.log(J0_gov) + f * jnp.log(propeller.J0_feather))
+    log_J0 = jnp.log(propeller.J0)
+    log_gov = jnp.clip(log_J0 + prop_pitch, jnp.log(propeller.J0_fine),
+                       jnp.log(propeller.J0_coarse))
+    log_manual = log_J0 + (2.0 - 4.0 * jnp.clip(pitch_command, 0.0, 1.0)) * _LN2
+    log_gov = where(propeller.manual_pitch > 0, log_manual, log_gov)
+    return jnp.exp(log_gov + f * (jnp.log(propeller.J0_feather) - log_gov))
 
 
 def pitch_rate(propeller: Propeller, omega, prop_pitch, prop_speed_target, prop_feather):
