@@ -55,8 +55,10 @@ def host_or_traced(x, dtype):
 
 
 def float_dtype():
-    """The default float dtype: float32, or float64 when JAX's x64 mode is on."""
-    return jnp.result_type(float)
+    """The default float dtype: float32, or float64 when JAX's x64 mode is on (JAX's
+    canonical dtype of float64; ``jnp.result_type(float)`` is the same, 15 times slower:
+    every input check asks)."""
+    return jax.dtypes.canonicalize_dtype(np.float64)
 
 
 def _fmt(value) -> str:
