@@ -131,9 +131,10 @@ def work_forward(batches, aircraft_steps, reference_max_batch):
         row["fast_steps_per_s"] = B * n_steps / row["fast_s"]
         if B <= reference_max_batch:
             ref_steps = max(120, n_steps // 4 // 10 * 10)
-            if B == 1:  # one aircraft: simulate itself, no vmap
-                sim = jax.jit(lambda s: fj.simulate(ac, jax.tree.map(lambda x: x[0], s), DT,
-                                                    ref_steps, tr.controls))
+            if B == 1:  # one aircraft: simulate itself (its own program), no vmap
+                def sim(s):
+                    return fj.simulate(ac, jax.tree.map(lambda x: x[0], s), DT, ref_steps,
+                                       tr.controls)
             else:
                 sim = jax.jit(jax.vmap(lambda s: fj.simulate(ac, s, DT, ref_steps,
                                                              tr.controls)))
@@ -146,6 +147,47 @@ def work_forward(batches, aircraft_steps, reference_max_batch):
               f"(reference {row.get('ref_steps_per_s', float('nan')):.3e}), compile "
               f"{row['compile_s']:.2f} s", file=sys.stderr, flush=True)
     return {"rows": rows, "devices": len(jax.devices())}
+
+
+def work_one_aircraft(n_steps, rounds, jsbsim_steps):
+    """One aircraft as a user runs it, side by side with JSBSim in this interpreter,
+    alternating (`rounds` rounds; the best of each): ``flightjax.simulate`` (its own
+    compiled program, the aircraft an argument, every state recorded; per call, so its
+    Python overhead counts), the same with `n_steps` = 10 (a call's overhead), and
+    ``simulate_batch`` of a batch of 1 (every 10th state); JSBSim c172x stepped alone."""
+    import jax
+
+    import flightjax as fj
+    from flightjax import jsbsim
+
+    ac, tr, s0 = _setup(1)
+    state = jax.tree.map(lambda x: x[0], s0)
+
+    def run(n):
+        return lambda: jax.block_until_ready(fj.simulate(ac, state, DT, n, tr.controls).p_w)
+
+    def batch1():
+        return jax.block_until_ready(
+            fj.simulate_batch(ac, s0, DT, n_steps, tr.controls, save_every=10).p_w)
+
+    calls = {"simulate": run(n_steps), "short": run(10), "batch1": batch1}
+    for fn in calls.values():
+        fn()
+    best = dict.fromkeys(calls, float("inf"))
+    jsb = 0.0
+    import importlib.util
+    have_jsbsim = importlib.util.find_spec("jsbsim") is not None
+    for _round in range(rounds):
+        if have_jsbsim:
+            jsb = max(jsb, jsbsim.steps_per_second("c172x", n_steps=jsbsim_steps,
+                                                   dt=DT)["single_steps_per_s"])
+        for k, fn in calls.items():
+            best[k] = min(best[k], _best(fn, min_total=0.5))
+    return {"n_steps": n_steps, "rounds": rounds,
+            "simulate_steps_per_s": n_steps / best["simulate"],
+            "short_call_s": best["short"],
+            "batch1_steps_per_s": n_steps / best["batch1"],
+            "jsbsim_steps_per_s": jsb if have_jsbsim else None}
 
 
 def work_devices(batch, n_steps):
@@ -586,6 +628,7 @@ def work_profile(batches, n_steps, dump_dir):
 
 
 WORKERS = {"forward": work_forward, "devices": work_devices, "flops": work_flops,
+           "one_aircraft": work_one_aircraft,
            "gradient": work_gradient, "sweep": work_sweep, "jsbsim": work_jsbsim,
            "profile": work_profile, "fit_devices": work_fit_devices,
            "profile_gradient": work_profile_gradient, "split_threshold": work_split_threshold}
@@ -722,6 +765,24 @@ def _report(res):
       f"{jsb.get('n_instances')} instances stepped round-robin (the way a Python loop drives a "
       "batch).")
     w("")
+    oa = res.get("one_aircraft")
+    if oa:
+        js1 = oa["jsbsim_steps_per_s"] or float("nan")
+        w("One aircraft, side by side with JSBSim in one interpreter (alternating, "
+          f"{oa['rounds']} rounds, the best of each; JSBSim c172x alone: {js1:.3g} steps/s "
+          "in this section):")
+        w("")
+        w("| call | steps/s | x JSBSim |")
+        w("|---|---:|---:|")
+        w(f"| `flightjax.simulate`, {oa['n_steps']} steps, every state recorded, per call | "
+          f"{oa['simulate_steps_per_s']:.3g} | {oa['simulate_steps_per_s'] / js1:.2f} |")
+        w(f"| `simulate_batch`, a batch of 1, {oa['n_steps']} steps, every 10th state | "
+          f"{oa['batch1_steps_per_s']:.3g} | {oa['batch1_steps_per_s'] / js1:.2f} |")
+        w("")
+        w(f"A call of `flightjax.simulate` with 10 steps takes {1e3 * oa['short_call_s']:.2f} "
+          "ms: the call's own cost (input checks, the compiled program's dispatch and "
+          "transfers) beside the steps.")
+        w("")
     w(f"Two devices (`--xla_force_host_platform_device_count=2`, fresh interpreter each) at "
       f"batch {one['batch']}: {one['steps_per_s']:.3g} aircraft-steps/s on one device, "
       f"{two['steps_per_s']:.3g} on two: x{speedup:.2f}.")
@@ -897,7 +958,18 @@ def _report(res):
         return "met" if ok else "**missed**"
 
     targets = []
-    if b1:
+    oa = res.get("one_aircraft")
+    if oa and oa["jsbsim_steps_per_s"]:
+        js1 = oa["jsbsim_steps_per_s"]
+        r1 = oa["simulate_steps_per_s"] / js1
+        targets.append(("one aircraft, `flightjax.simulate` (issue 19)",
+                        ">= 2x JSBSim single, same interpreter (moonshot and issue 7: 3x)",
+                        f"{r1:.2f}x ({oa['simulate_steps_per_s']:.3g} steps/s)", met(r1 >= 2)))
+        rb = oa["batch1_steps_per_s"] / js1
+        targets.append(("one aircraft, `simulate_batch` batch 1",
+                        ">= 2x JSBSim single, same interpreter",
+                        f"{rb:.2f}x ({oa['batch1_steps_per_s']:.3g} steps/s)", met(rb >= 2)))
+    elif b1:
         r1 = b1["fast_steps_per_s"] / single
         targets.append(("one aircraft, batch 1 (issue 19)",
                         ">= 2x JSBSim single (moonshot and issue 7: 3x)",
@@ -1128,6 +1200,8 @@ def main(argv=None):
     res["forward"] = _spawn("forward", {"batches": batches,
                                         "aircraft_steps": 5e5 if q else 4e6,
                                         "reference_max_batch": 1024 if q else 4096})
+    res["one_aircraft"] = _spawn("one_aircraft", {"n_steps": 6000, "rounds": 3 if q else 5,
+                                                  "jsbsim_steps": 10000})
     res["flops"] = _spawn("flops", {"batch": 4096})
     res["devices"] = [_spawn("devices", {"batch": 8192, "n_steps": 60 if q else 240},
                              devices=d) for d in (1, 2)]
