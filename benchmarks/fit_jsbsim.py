@@ -64,6 +64,14 @@ TRAIN_A = (mn.input_3211("elevator", 0.1, 1.0, 1.0) + mn.doublet("aileron", 0.15
 TRAIN_B = (mn.doublet("elevator", -0.1, 1.0, 1.5) + mn.doublet("rudder", -0.15, 6.0, 1.5)
            + mn.doublet("aileron", -0.12, 11.0, 1.5) + mn.throttle_step(-0.2, 16.0)
            + mn.input_3211("elevator", -0.06, 22.0, 0.8))
+#: A training manoeuvre over the throttle's range (``--train-at V:H:E``): a reduction of
+#: 0.35 and then an increase of 0.5 (to 0.15 above trim), with a doublet on each axis. The
+#: manoeuvres above leave the throttle between about 0.53 and 0.81; the held-out throttle
+#: steps go from 0.39 to 0.97, and a model fitted inside the narrower range extrapolates its
+#: engine outside it (docs/identification.md).
+TRAIN_E = (mn.doublet("elevator", 0.08, 2.0, 2.0) + mn.throttle_step(-0.35, 7.0)
+           + mn.doublet("aileron", 0.12, 12.0, 1.5) + mn.throttle_step(0.5, 18.0)
+           + mn.doublet("rudder", 0.12, 24.0, 2.0))
 HELD_C = (mn.doublet("elevator", 0.12, 2.0, 3.0) + mn.input_3211("aileron", 0.1, 9.0, 0.8)
           + mn.throttle_step(-0.25, 18.0) + mn.doublet("rudder", -0.15, 26.0, 3.0))
 HELD_D = (mn.input_3211("rudder", 0.12, 2.0, 0.7) + mn.input_3211("elevator", -0.08, 10.0, 0.7)
@@ -443,7 +451,8 @@ def main() -> int:
                     "extension; writes out/fit-jsbsim-no-slipstream.md, not the docs)")
     ap.add_argument("--train-at", action="append", default=[], metavar="V:H:M",
                     help="also train on JSBSim's flight at V m/s and H m through training "
-                    "manoeuvre M (A or B); repeatable (the held-out flights stay the same)")
+                    "manoeuvre M (A, B or E: E spans the throttle's range); repeatable "
+                    "(the held-out flights stay the same)")
     ap.add_argument("--control-slipstream", action="store_true",
                     help="fit the tail's and the fin's control slipstream (the deflection's "
                     "force alone washed, docs/model.md, equation 3.16a: JSBSim's structure) "
@@ -475,9 +484,10 @@ def main() -> int:
     for e in args.train_at:
         try:
             v, h, m = e.split(":")
-            TRAIN.append((float(v), float(h), f"train {m}", {"A": TRAIN_A, "B": TRAIN_B}[m]))
+            TRAIN.append((float(v), float(h), f"train {m}",
+                          {"A": TRAIN_A, "B": TRAIN_B, "E": TRAIN_E}[m]))
         except (ValueError, KeyError):
-            ap.error(f"--train-at: expected V:H:M with M in A, B, got {e!r}")
+            ap.error(f"--train-at: expected V:H:M with M in A, B, E, got {e!r}")
     if args.no_throttle_steps:
         TRAIN[:] = [(v, h, f"{n}, no throttle", without_throttle(m)) for v, h, n, m in TRAIN]
         HELD_OUT[:] = [(v, h, f"{n}, no throttle", without_throttle(m))

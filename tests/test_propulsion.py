@@ -81,6 +81,15 @@ def test_effective_J0_stops_feather_and_gradient():
     assert float(effective_J0(p, -3.0, 0.0)) == pytest.approx(0.2)
     assert float(effective_J0(p, 3.0, 0.0)) == pytest.approx(0.6)
     assert float(effective_J0(p, 0.0, 1.0)) == pytest.approx(100.0)
+    # the geometric feather blend (4.7), on a stop and off it
+    np.testing.assert_allclose(effective_J0(p, 0.1, 0.3),
+                               (J0 * np.exp(0.1)) ** 0.7 * 100.0 ** 0.3, rtol=1e-14)
+    np.testing.assert_allclose(effective_J0(p, 3.0, 0.3), 0.6 ** 0.7 * 100.0 ** 0.3,
+                               rtol=1e-14)
+    manual = Propeller.from_cruise(**CRUISE, manual_pitch=1.0)
+    np.testing.assert_allclose(effective_J0(manual, 0.7, 0.0, 0.25),
+                               float(manual.J0) * 2.0 ** (2.0 - 4.0 * 0.25), rtol=1e-14)
+    assert float(jax.grad(lambda s: effective_J0(p, s, 0.0))(3.0)) == 0.0  # against a stop
     g = eqx.filter_grad(lambda p: effective_J0(p, 0.1, 0.0))(p)
     np.testing.assert_allclose(g.J0, np.exp(0.1), rtol=1e-14)  # gradients reach J0
     g = jax.grad(lambda f: effective_J0(p, 0.1, f))(0.5)
