@@ -66,9 +66,9 @@ TRAIN_B = (mn.doublet("elevator", -0.1, 1.0, 1.5) + mn.doublet("rudder", -0.15, 
            + mn.input_3211("elevator", -0.06, 22.0, 0.8))
 #: A training manoeuvre over the throttle's range (``--train-at V:H:E``): a reduction of
 #: 0.35 and then an increase of 0.5 (to 0.15 above trim), with a doublet on each axis. The
-#: manoeuvres above leave the throttle between about 0.53 and 0.81; the held-out throttle
-#: steps go from 0.39 to 0.97, and a model fitted inside the narrower range extrapolates its
-#: engine outside it (docs/identification.md).
+#: training flights above keep the throttle between 0.53 and 0.97; the held-out ones go
+#: down to 0.39, below which a fitted engine extrapolates (docs/identification.md, "The
+#: throttle's range").
 TRAIN_E = (mn.doublet("elevator", 0.08, 2.0, 2.0) + mn.throttle_step(-0.35, 7.0)
            + mn.doublet("aileron", 0.12, 12.0, 1.5) + mn.throttle_step(0.5, 18.0)
            + mn.doublet("rudder", 0.12, 24.0, 2.0))
