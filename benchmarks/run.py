@@ -150,11 +150,17 @@ def work_forward(batches, aircraft_steps, reference_max_batch):
 
 
 def work_one_aircraft(n_steps, rounds, jsbsim_steps):
-    """One aircraft as a user runs it, side by side with JSBSim in this interpreter,
-    alternating (`rounds` rounds; the best of each): ``flightjax.simulate`` (its own
-    compiled program, the aircraft an argument, every state recorded; per call, so its
-    Python overhead counts), the same with `n_steps` = 10 (a call's overhead), and
-    ``simulate_batch`` of a batch of 1 (every 10th state); JSBSim c172x stepped alone."""
+    """One aircraft as a user runs it, side by side with JSBSim in this interpreter:
+    ``flightjax.simulate`` (its own compiled program, the aircraft an argument, every state
+    recorded; per call, so its Python overhead counts), ``simulate_batch`` of a batch of 1
+    (every 10th state), and a 10-step ``simulate`` call (a call's own cost); JSBSim c172x
+    stepped alone. Each of `rounds` rounds times JSBSim (`jsbsim_steps` steps, the better
+    of two runs) and then each call (its best over half a second), and takes each call's
+    ratio to that round's JSBSim: the machine's speed drifts over seconds, so a ratio of
+    two figures measured moments apart is what compares; the median of the rounds'
+    ratios is reported, with their range."""
+    import importlib.util
+
     import jax
 
     import flightjax as fj
@@ -170,24 +176,28 @@ def work_one_aircraft(n_steps, rounds, jsbsim_steps):
         return jax.block_until_ready(
             fj.simulate_batch(ac, s0, DT, n_steps, tr.controls, save_every=10).p_w)
 
-    calls = {"simulate": run(n_steps), "short": run(10), "batch1": batch1}
-    for fn in calls.values():
+    calls = {"simulate": run(n_steps), "batch1": batch1}
+    short = run(10)
+    for fn in (*calls.values(), short):
         fn()
-    best = dict.fromkeys(calls, float("inf"))
-    jsb = 0.0
-    import importlib.util
     have_jsbsim = importlib.util.find_spec("jsbsim") is not None
+    rates = {k: [] for k in calls}
+    ratios = {k: [] for k in calls}
+    jsb, short_s = [], float("inf")
     for _round in range(rounds):
         if have_jsbsim:
-            jsb = max(jsb, jsbsim.steps_per_second("c172x", n_steps=jsbsim_steps,
-                                                   dt=DT)["single_steps_per_s"])
+            jsb.append(max(jsbsim.steps_per_second("c172x", n_steps=jsbsim_steps,
+                                                   dt=DT)["single_steps_per_s"]
+                           for _ in range(2)))
         for k, fn in calls.items():
-            best[k] = min(best[k], _best(fn, min_total=0.5))
-    return {"n_steps": n_steps, "rounds": rounds,
-            "simulate_steps_per_s": n_steps / best["simulate"],
-            "short_call_s": best["short"],
-            "batch1_steps_per_s": n_steps / best["batch1"],
-            "jsbsim_steps_per_s": jsb if have_jsbsim else None}
+            rates[k].append(n_steps / _best(fn, min_total=0.5))
+            if have_jsbsim:
+                ratios[k].append(rates[k][-1] / jsb[-1])
+        short_s = min(short_s, _best(short, min_total=0.2))
+    return {"n_steps": n_steps, "rounds": rounds, "rates": rates, "ratios": ratios,
+            "jsbsim_steps_per_s": jsb if have_jsbsim else None,
+            "simulate_steps_per_s": max(rates["simulate"]),
+            "batch1_steps_per_s": max(rates["batch1"]), "short_call_s": short_s}
 
 
 def work_devices(batch, n_steps):
@@ -704,6 +714,12 @@ def _plot(forward, two_dev, jsb, path):
     plt.close(fig)
 
 
+def _median(xs):
+    xs = sorted(xs)
+    n = len(xs)
+    return xs[n // 2] if n % 2 else 0.5 * (xs[n // 2 - 1] + xs[n // 2])
+
+
 def _fmt(x, p=3):
     return f"{x:.{p}g}" if isinstance(x, float) else str(x)
 
@@ -766,18 +782,23 @@ def _report(res):
       "batch).")
     w("")
     oa = res.get("one_aircraft")
-    if oa:
-        js1 = oa["jsbsim_steps_per_s"] or float("nan")
-        w("One aircraft, side by side with JSBSim in one interpreter (alternating, "
-          f"{oa['rounds']} rounds, the best of each; JSBSim c172x alone: {js1:.3g} steps/s "
-          "in this section):")
+    if oa and oa.get("ratios"):
+        js = oa["jsbsim_steps_per_s"]
+        w(f"One aircraft, side by side with JSBSim c172x in one interpreter: {oa['rounds']} "
+          "rounds, each timing JSBSim alone and then each call (its best over half a "
+          "second); the ratio is each round's, the median of the rounds and their range "
+          f"(JSBSim {min(js):.3g} to {max(js):.3g} steps/s over the rounds: the machine's "
+          "speed drifts):")
         w("")
-        w("| call | steps/s | x JSBSim |")
-        w("|---|---:|---:|")
-        w(f"| `flightjax.simulate`, {oa['n_steps']} steps, every state recorded, per call | "
-          f"{oa['simulate_steps_per_s']:.3g} | {oa['simulate_steps_per_s'] / js1:.2f} |")
-        w(f"| `simulate_batch`, a batch of 1, {oa['n_steps']} steps, every 10th state | "
-          f"{oa['batch1_steps_per_s']:.3g} | {oa['batch1_steps_per_s'] / js1:.2f} |")
+        w("| call | steps/s, best round | x JSBSim, median of rounds | range |")
+        w("|---|---:|---:|---|")
+        for k, label in (("simulate", f"`flightjax.simulate`, {oa['n_steps']} steps, every "
+                                      "state recorded, per call"),
+                         ("batch1", f"`simulate_batch`, a batch of 1, {oa['n_steps']} "
+                                    "steps, every 10th state")):
+            r = sorted(oa["ratios"][k])
+            w(f"| {label} | {max(oa['rates'][k]):.3g} | {_median(r):.2f} | "
+              f"{r[0]:.2f}-{r[-1]:.2f} |")
         w("")
         w(f"A call of `flightjax.simulate` with 10 steps takes {1e3 * oa['short_call_s']:.2f} "
           "ms: the call's own cost (input checks, the compiled program's dispatch and "
@@ -959,16 +980,15 @@ def _report(res):
 
     targets = []
     oa = res.get("one_aircraft")
-    if oa and oa["jsbsim_steps_per_s"]:
-        js1 = oa["jsbsim_steps_per_s"]
-        r1 = oa["simulate_steps_per_s"] / js1
+    if oa and oa.get("ratios"):
+        r1 = _median(oa["ratios"]["simulate"])
         targets.append(("one aircraft, `flightjax.simulate` (issue 19)",
-                        ">= 2x JSBSim single, same interpreter (moonshot and issue 7: 3x)",
-                        f"{r1:.2f}x ({oa['simulate_steps_per_s']:.3g} steps/s)", met(r1 >= 2)))
-        rb = oa["batch1_steps_per_s"] / js1
-        targets.append(("one aircraft, `simulate_batch` batch 1",
-                        ">= 2x JSBSim single, same interpreter",
-                        f"{rb:.2f}x ({oa['batch1_steps_per_s']:.3g} steps/s)", met(rb >= 2)))
+                        ">= 2x JSBSim single (moonshot and issue 7: 3x)",
+                        f"{r1:.2f}x (median of {oa['rounds']} rounds side by side; "
+                        f"{max(oa['rates']['simulate']):.3g} steps/s)", met(r1 >= 2)))
+        rb = _median(oa["ratios"]["batch1"])
+        targets.append(("one aircraft, `simulate_batch` batch 1", ">= 2x JSBSim single",
+                        f"{rb:.2f}x (the same rounds)", met(rb >= 2)))
     elif b1:
         r1 = b1["fast_steps_per_s"] / single
         targets.append(("one aircraft, batch 1 (issue 19)",
@@ -1200,7 +1220,7 @@ def main(argv=None):
     res["forward"] = _spawn("forward", {"batches": batches,
                                         "aircraft_steps": 5e5 if q else 4e6,
                                         "reference_max_batch": 1024 if q else 4096})
-    res["one_aircraft"] = _spawn("one_aircraft", {"n_steps": 6000, "rounds": 3 if q else 5,
+    res["one_aircraft"] = _spawn("one_aircraft", {"n_steps": 6000, "rounds": 4 if q else 12,
                                                   "jsbsim_steps": 10000})
     res["flops"] = _spawn("flops", {"batch": 4096})
     res["devices"] = [_spawn("devices", {"batch": 8192, "n_steps": 60 if q else 240},
