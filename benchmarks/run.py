@@ -37,6 +37,7 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
+import math
 import os
 import pathlib
 import platform
@@ -720,6 +721,11 @@ def _median(xs):
     return xs[n // 2] if n % 2 else 0.5 * (xs[n // 2 - 1] + xs[n // 2])
 
 
+def _floor2(x):
+    """`x` to two decimals, rounded down (a ratio just below a target shows below it)."""
+    return f"{math.floor(x * 100) / 100:.2f}"
+
+
 def _fmt(x, p=3):
     return f"{x:.{p}g}" if isinstance(x, float) else str(x)
 
@@ -797,7 +803,7 @@ def _report(res):
                          ("batch1", f"`simulate_batch`, a batch of 1, {oa['n_steps']} "
                                     "steps, every 10th state")):
             r = sorted(oa["ratios"][k])
-            w(f"| {label} | {max(oa['rates'][k]):.3g} | {_median(r):.2f} | "
+            w(f"| {label} | {max(oa['rates'][k]):.3g} | {_floor2(_median(r))} | "
               f"{r[0]:.2f}-{r[-1]:.2f} |")
         w("")
         w(f"A call of `flightjax.simulate` with 10 steps takes {1e3 * oa['short_call_s']:.2f} "
@@ -984,11 +990,11 @@ def _report(res):
         r1 = _median(oa["ratios"]["simulate"])
         targets.append(("one aircraft, `flightjax.simulate` (issue 19)",
                         ">= 2x JSBSim single (moonshot and issue 7: 3x)",
-                        f"{r1:.2f}x (median of {oa['rounds']} rounds side by side; "
+                        f"{_floor2(r1)}x (median of {oa['rounds']} rounds side by side; "
                         f"{max(oa['rates']['simulate']):.3g} steps/s)", met(r1 >= 2)))
         rb = _median(oa["ratios"]["batch1"])
         targets.append(("one aircraft, `simulate_batch` batch 1", ">= 2x JSBSim single",
-                        f"{rb:.2f}x (the same rounds)", met(rb >= 2)))
+                        f"{_floor2(rb)}x (the same rounds)", met(rb >= 2)))
     elif b1:
         r1 = b1["fast_steps_per_s"] / single
         targets.append(("one aircraft, batch 1 (issue 19)",
