@@ -32,10 +32,10 @@ def surface_inputs(channels: dict):
 def checked_fields(controls: Controls | None, n_steps: int | None = None, *,
                    host: bool = False) -> dict:
     """The fields of `controls` (None: the defaults) by name, checked as
-    :meth:`Controls.validated` checks them: float arrays of the default dtype (NumPy arrays
-    for concrete values with `host`, for a compiled program's arguments: building a
-    :class:`Controls` converts every field with an eager ``jnp.asarray``), None fields
-    kept."""
+    :meth:`Controls.validated` checks them (docs/model.md, section 1): float arrays of the
+    default dtype (NumPy arrays for concrete values with `host`, for a compiled program's
+    arguments: building a :class:`Controls` converts every field with an eager
+    ``jnp.asarray``), None fields kept."""
     fields = {}
     for f in dataclasses.fields(Controls):
         name = f.name
