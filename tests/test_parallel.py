@@ -308,6 +308,20 @@ def test_polar_batch_equals_polar_and_does_not_retrace_for_new_values():
         fj.polar_batch(s, alpha, batch_ndim=0)
 
 
+def test_default_controls_are_those_of_an_empty_controls():
+    """No controls means ``Controls()``: the surface channels 0, YASim's engine controls at
+    their defaults (mixture 1, magnetos 3, ...), as NumPy arrays (no eager JAX work)."""
+    from flightjax._rollout.batch import _CONTROL_FIELDS, _controls_2d
+    none = _controls_2d(None, 4, 10, np.float64)
+    empty = _controls_2d(fj.Controls(), 4, 10, np.float64)
+    for a, b in zip(none, empty, strict=True):
+        assert isinstance(a, np.ndarray) and a.shape == (1, 1)
+        np.testing.assert_array_equal(a, b)
+    assert {n: float(x[0, 0]) for n, x in zip(_CONTROL_FIELDS, none, strict=True)
+            if float(x[0, 0]) != 0.0} == {"mixture": 1.0, "condition": 1.0, "boost": 1.0,
+                                           "wastegate": 1.0, "magnetos": 3.0}
+
+
 @pytest.mark.parametrize("kwargs,match", [
     (dict(n_steps=0), "n_steps: must be a positive integer"),
     (dict(save_every=3), r"save_every: must divide n_steps \(10\)"),

@@ -26,6 +26,7 @@ lose more to the split than they gain).
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import warnings
@@ -56,6 +57,8 @@ __all__ = ["simulate_batch", "polar_batch", "DEFAULT_CHUNK", "MIN_AIRCRAFT_PER_D
 DEFAULT_CHUNK = 512
 
 _CONTROL_FIELDS = CONTROL_FIELDS
+#: ``Controls()``'s fields (no ``Controls`` is built for them: its converters are eager)
+_CONTROL_DEFAULTS = {f.name: f.default for f in dataclasses.fields(Controls)}
 _STATE_FIELDS = ("p_w", "v_w", "q_wb", "omega_b", "prop_omega", "prop_pitch")
 
 
@@ -92,7 +95,7 @@ def _controls_2d(controls: Controls | None, B: int, n_steps: int, dtype):
         raise InputError(f"controls: expected a Controls, got {type(controls).__name__}")
     out = []
     for name in _CONTROL_FIELDS:
-        x = 0.0 if controls is None else getattr(controls, name)
+        x = _CONTROL_DEFAULTS[name] if controls is None else getattr(controls, name)
         if x is None:  # one of YASim's controls, left at its default
             x = ENGINE_DEFAULTS[name]
         shape = jnp.shape(x)
