@@ -7,9 +7,10 @@ import dataclasses
 import equinox as eqx
 import jax.numpy as jnp
 
-from .._validation import as_array
+from .._validation import InputError, as_array
 
-__all__ = ["Controls", "SURFACE_CHANNELS", "ENGINE_DEFAULTS", "surface_inputs", "checked_fields"]
+__all__ = ["Controls", "SURFACE_CHANNELS", "ENGINE_DEFAULTS", "surface_inputs", "checked_fields",
+           "control_values"]
 
 #: Order of the control channels that surfaces can be tied to (``Surface.control_gain``).
 SURFACE_CHANNELS = ("elevator", "aileron", "rudder", "flaps")
@@ -29,6 +30,17 @@ def surface_inputs(channels: dict):
                       channels["rudder"] + channels["rudder_trim"], channels["flaps"]])
 
 
+def control_values(controls: Controls | None) -> dict:
+    """The fields of `controls` by name, as they are (None: ``Controls()``'s defaults,
+    without building one: its converters are eager ``jnp.asarray`` calls; docs/model.md,
+    section 1). Raises :class:`flightjax.InputError` for anything but a :class:`Controls`
+    or None."""
+    if controls is not None and not isinstance(controls, Controls):
+        raise InputError(f"controls: expected a Controls, got {type(controls).__name__}")
+    return {f.name: f.default if controls is None else getattr(controls, f.name)
+            for f in dataclasses.fields(Controls)}
+
+
 def checked_fields(controls: Controls | None, n_steps: int | None = None, *,
                    host: bool = False) -> dict:
     """The fields of `controls` (None: the defaults) by name, checked as
@@ -37,9 +49,7 @@ def checked_fields(controls: Controls | None, n_steps: int | None = None, *,
     arguments: building a :class:`Controls` converts every field with an eager
     ``jnp.asarray``), None fields kept."""
     fields = {}
-    for f in dataclasses.fields(Controls):
-        name = f.name
-        value = f.default if controls is None else getattr(controls, name)
+    for name, value in control_values(controls).items():
         if value is None:
             fields[name] = None
             continue

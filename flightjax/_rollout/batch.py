@@ -26,7 +26,6 @@ lose more to the split than they gain).
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import math
 import warnings
@@ -39,7 +38,7 @@ from jax.sharding import PartitionSpec as P
 
 from .._physics import derivative as dk
 from .._physics.aircraft import Aircraft
-from .._physics.controls import ENGINE_DEFAULTS, Controls
+from .._physics.controls import ENGINE_DEFAULTS, Controls, control_values
 from .._physics.state import State
 from .._validation import (
     InputError,
@@ -57,8 +56,6 @@ __all__ = ["simulate_batch", "polar_batch", "DEFAULT_CHUNK", "MIN_AIRCRAFT_PER_D
 DEFAULT_CHUNK = 512
 
 _CONTROL_FIELDS = CONTROL_FIELDS
-#: ``Controls()``'s fields (no ``Controls`` is built for them: its converters are eager)
-_CONTROL_DEFAULTS = {f.name: f.default for f in dataclasses.fields(Controls)}
 _STATE_FIELDS = ("p_w", "v_w", "q_wb", "omega_b", "prop_omega", "prop_pitch")
 
 
@@ -91,11 +88,10 @@ def _check_states(states: State, n_props: int) -> int:
 def _controls_2d(controls: Controls | None, B: int, n_steps: int, dtype):
     """Each control field as ``(b, t)``, ``b`` in {1, B}, ``t`` in {1, n_steps} (NumPy
     arrays for concrete values: the compiled program transfers them)."""
-    if controls is not None and not isinstance(controls, Controls):
-        raise InputError(f"controls: expected a Controls, got {type(controls).__name__}")
+    values = control_values(controls)
     out = []
     for name in _CONTROL_FIELDS:
-        x = _CONTROL_DEFAULTS[name] if controls is None else getattr(controls, name)
+        x = values[name]
         if x is None:  # one of YASim's controls, left at its default
             x = ENGINE_DEFAULTS[name]
         shape = jnp.shape(x)

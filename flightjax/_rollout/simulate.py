@@ -44,8 +44,6 @@ def rollout_inputs(aircraft: Aircraft, state0: State, dt, n_steps: int,
     dt = as_array("dt", dt, (), host=True)
     if is_concrete(dt) and not float(dt) > 0:
         raise InputError(f"dt: must be > 0, got {float(dt)!r}")
-    if controls is not None and not isinstance(controls, Controls):
-        raise InputError(f"controls: expected a Controls, got {type(controls).__name__}")
     fields = checked_fields(controls, n_steps, host=True)
     dtype = state0.v_w.dtype
     ctrl = tuple(None if (x := fields[f]) is None
