@@ -140,6 +140,7 @@ from flightjax._physics.engine import (  # noqa: E402
     yasim_charge_step,
     yasim_n2_step,
     yasim_piston_torque,
+    yasim_throttle_law,
     yasim_turbine_torque,
 )
 
@@ -319,3 +320,84 @@ def test_yasim_engines_check_grads(kind):
     for thr, mix in ((0.7, 1.0), (0.9, 0.55)):  # rich, and the mixture's middle branch
         args = tuple(jnp.asarray(x) for x in (150e3, thr, mix, 230.0, air[1], air[2]))
         check_grads(f, args, order=1, modes=("fwd", "rev"), eps=1e-6)
+
+
+# --------------------------------------------------------------------------------------
+# The fitted throttle law (docs/model.md, equation 4.27): a flightjax extension.
+
+
+def test_the_throttle_law_is_yasims_line_by_default_and_monotone_with_any_slopes():
+    """``g(t) = sum_k s_k clip(K t - k, 0, 1) / sum_k s_k``: the default (one slope) is the
+    throttle itself, equal slopes the same line to rounding, any positive slopes an
+    increasing curve from g(0) = 0 to g(1) = 1 through the knots' partial sums."""
+    t = np.linspace(-0.2, 1.2, 141)
+    np.testing.assert_array_equal(yasim_throttle_law(jnp.ones(1), t), np.clip(t, 0, 1))
+    np.testing.assert_allclose(yasim_throttle_law(jnp.ones(5), t), np.clip(t, 0, 1),
+                               rtol=0, atol=4e-16)
+    rng = np.random.default_rng(7)
+    for k in (2, 3, 6):
+        s = jnp.asarray(rng.uniform(0.2, 5.0, k))
+        g = np.asarray(yasim_throttle_law(s, t))
+        assert g[0] == 0.0 and np.isclose(g[-1], 1.0, rtol=0, atol=1e-15)
+        assert np.all(np.diff(g) >= 0) and np.all(np.diff(g[20:121]) > 0)
+        knots = np.asarray(yasim_throttle_law(s, np.arange(k + 1) / k))
+        np.testing.assert_allclose(knots, np.concatenate([[0], np.cumsum(s) / np.sum(s)]),
+                                   rtol=1e-15, atol=1e-16)
+    # by hand: slopes (2, 1, 1, 0.5), t = 0.2 is 0.8 of the first interval: 1.6 / 4.5
+    np.testing.assert_allclose(yasim_throttle_law(jnp.asarray([2.0, 1.0, 1.0, 0.5]), 0.2),
+                               1.6 / 4.5, rtol=1e-15)
+    # the kernel layout: slopes first, (K, n_engines, B), against one engine at a time
+    sk = jnp.asarray(rng.uniform(0.2, 5.0, (4, 2, 3)))
+    tk = jnp.asarray(rng.uniform(0, 1, (2, 3)))
+    for i in range(2):
+        for b in range(3):
+            np.testing.assert_allclose(yasim_throttle_law(sk, tk)[i, b],
+                                       yasim_throttle_law(sk[:, i, b], tk[i, b]), rtol=1e-15)
+
+
+def test_the_throttle_law_sets_the_manifold_pressure():
+    """The engine with slopes at throttle t is YASim's engine at throttle g(t) (the law
+    enters nothing else); full and closed throttle are unchanged."""
+    air = _air(1000.0)
+    slopes = [2.0, 1.0, 0.6, 0.4]
+    shaped = YasimPistonEngine(200 * HP, 2700 * RPM, throttle_slopes=slopes)
+    plain = YASIM_PISTONS["plain"]()
+    for thr in (0.0, 0.15, 0.5, 0.62, 1.0):
+        g = float(yasim_throttle_law(jnp.asarray(slopes), thr))
+        np.testing.assert_allclose(shaft_torque(shaped, EngineControls(thr, 1.0), 250.0, air),
+                                   shaft_torque(plain, EngineControls(g, 1.0), 250.0, air),
+                                   rtol=1e-14)
+    assert float(shaft_torque(shaped, EngineControls(0.3, 1.0), 250.0, air)) > float(
+        shaft_torque(plain, EngineControls(0.3, 1.0), 250.0, air))
+
+
+@pytest.mark.parametrize("thr", [0.3, 0.5, 0.0, 1.0])  # inside, a knot, both clips
+def test_the_throttle_law_check_grads(thr):
+    """Derivatives in both modes with respect to the slopes and the throttle; at a knot and
+    at the clips (kinks) finite, one-sided values."""
+    air = _air(500.0)
+
+    def f(slopes, t):
+        e = YasimPistonEngine(180 * HP, 2700 * RPM, min_throttle=-0.2, throttle_slopes=slopes)
+        return shaft_torque(e, EngineControls(t, 1.0), 250.0, air)
+
+    args = (jnp.asarray([1.4, 1.0, 0.8, 1.1]), jnp.asarray(thr))
+    if 0.0 < thr < 1.0 and thr != 0.5:
+        check_grads(f, args, order=1, modes=("fwd", "rev"), eps=1e-6)
+    for g in jax.grad(f, argnums=(0, 1))(*args) + jax.jacfwd(f, argnums=(0, 1))(*args):
+        assert np.all(np.isfinite(g))
+    # at full throttle g = 1 for any slopes: a zero derivative, to rounding of the torque
+    np.testing.assert_allclose(jax.grad(f)(*args), jax.jacfwd(f)(*args), rtol=1e-12,
+                               atol=1e-14 * abs(float(f(*args))))
+
+
+@pytest.mark.parametrize("slopes, message", [
+    ([1.0, 0.0], r"prop\.engine\.throttle_slopes\[1\]: must be > 0, got 0\.0"),
+    ([1.0, float("nan")], r"throttle_slopes"),
+    ([], r"throttle_slopes: expected 1 to 16 numbers, got shape \(0,\)"),
+    ([1.0] * 17, r"throttle_slopes: expected 1 to 16 numbers, got shape \(17,\)"),
+    ([[1.0, 2.0]], r"throttle_slopes: expected 1 to 16 numbers, got shape \(1, 2\)"),
+])
+def test_bad_throttle_slopes_name_the_field(slopes, message):
+    with pytest.raises(InputError, match=message):
+        YasimPistonEngine(200 * HP, 2700 * RPM, throttle_slopes=slopes, name="prop.engine")

@@ -34,6 +34,7 @@ class Field:
     """One key of a config section.
 
     - `kind`: ``str``, ``float``, ``int``, ``bool``, ``vec3``, ``floats2``, ``floats4``,
+      ``floats`` (a non-empty list of numbers),
       ``matrix3``, ``channel``, ``choice`` (one of `choices`), ``route`` (two integers:
       an output and a side), ``ints`` (a list of integers), ``table`` (a sub-table) or
       ``tables`` (an array of tables).
@@ -314,6 +315,9 @@ SCHEMA: dict[str, list[Field]] = {
           "from turbo_mul and wastegate_mp (equation 4.16).", "positive"),
         F("supercharger", "bool", False, "", "The charge follows at once."),
         F("turbo_lag", "float", 2.0, "s", "The charge's 90 % time.", "positive"),
+        F("throttle_slopes", "floats", [1.0], "", "Relative slopes of the throttle law over "
+          "equal throttle intervals, 1 to 16 (a flightjax extension, equation 4.27; [1]: "
+          "YASim's straight line).", "positive"),
     ],
     "propeller.yasim_turbine": [
         F("power", "float", REQUIRED, "W", "Rated power (eng-power).", "positive"),
@@ -434,6 +438,11 @@ def _value(kind: str, x, path: str, problems: list[str]):
             problems.append(f"{path}: must be finite, got {x!r}")
             return None
         return float(x)
+    if kind == "floats":
+        if not isinstance(x, list) or not x:
+            return bad("a non-empty list of numbers")
+        out = [_value("float", v, f"{path}[{i}]", problems) for i, v in enumerate(x)]
+        return None if any(v is None for v in out) else out
     n = {"vec3": 3, "floats2": 2, "floats4": 4}.get(kind)
     if n is not None:
         if not isinstance(x, list) or len(x) != n:

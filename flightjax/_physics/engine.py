@@ -56,7 +56,7 @@ from .layout import where
 __all__ = ["PistonEngine", "engine_torque", "engine_power_available", "RHO_SEA_LEVEL",
            "EngineControls", "YasimPistonEngine", "YasimTurbineEngine", "YasimElectricEngine",
            "ENGINE_CLASSES", "shaft_torque", "stack_engines", "needs_air",
-           "yasim_piston_torque", "yasim_charge_target", "yasim_charge_step",
+           "yasim_piston_torque", "yasim_throttle_law", "yasim_charge_target", "yasim_charge_step",
            "yasim_turbine_torque", "yasim_n2_target", "yasim_n2_step", "yasim_electric_torque"]
 
 #: kg/m^3, ISA sea-level density (docs/model.md, section 5), the reference of the density ratio.
@@ -163,6 +163,8 @@ _R_PISTON = 287.1  # J/(kg K): YASim's piston engine uses its own gas constant
 _INHG = 3386.389  # Pa per inHg
 _NO_WASTEGATE = 1e6 * _INHG  # YASim's default wastegate-mp, 1e6 inHg: no limit
 _RUNNING_OMEGA = 60.0 * np.pi / 30.0  # rad/s: a piston engine runs above 60 rpm
+#: The most slopes a piston engine's throttle law takes (:func:`yasim_throttle_law`).
+MAX_THROTTLE_SLOPES = 16
 
 
 class EngineControls(NamedTuple):
@@ -216,6 +218,10 @@ class YasimPistonEngine(eqx.Module):
     - `supercharger`: () 1: the charge follows at once (``supercharger``), else 0.
     - `turbo_lag`: () s, the charge's 90 % time (``turbo-lag``; only YASim's time step,
       :func:`yasim_charge_step`, uses it: flightjax's dynamics use the settled charge).
+    - `throttle_slopes`: (K,) > 0, the relative slopes of the throttle law over K equal
+      throttle intervals (:func:`yasim_throttle_law`; a flightjax extension, not in
+      YASim's files). The default ``(1,)`` is YASim's straight line; a stacked aircraft's
+      engines share one K.
     """
 
     power: jax.Array
@@ -226,17 +232,26 @@ class YasimPistonEngine(eqx.Module):
     rho_rated: jax.Array
     supercharger: jax.Array
     turbo_lag: jax.Array
+    throttle_slopes: jax.Array
 
     def __init__(self, power, omega_rated, *, min_throttle=0.1, turbo_mul=None,
-                 wastegate_mp=None, turbo_lag=2.0, supercharger=False, name: str = "engine"):
+                 wastegate_mp=None, turbo_lag=2.0, supercharger=False, throttle_slopes=(1.0,),
+                 name: str = "engine"):
         """Build and validate from YASim's attributes in SI units (W, rad/s, Pa, s).
 
         `turbo_mul` None is YASim's engine without ``turbo-mul``: no boost, the wastegate
         not read (no limit) and ``rho_rated = 1.225``. With `turbo_mul`, `wastegate_mp`
         defaults to YASim's 1e6 inHg (no limit) and ``rho_rated`` is the density of
         ``P* = min(P0 turbo_mul, wastegate_mp)`` compressed adiabatically from
-        ``(P0, T0) = (101325 Pa, 288.11 K)``. Traceable (jnp) in every number.
+        ``(P0, T0) = (101325 Pa, 288.11 K)``. `throttle_slopes`: 1 to
+        :data:`MAX_THROTTLE_SLOPES` positive numbers (the default: YASim's linear law).
+        Traceable (jnp) in every number.
         """
+        slopes = v.as_array(f"{name}.throttle_slopes", throttle_slopes)
+        if slopes.ndim != 1 or not 1 <= slopes.shape[0] <= MAX_THROTTLE_SLOPES:
+            raise v.InputError(f"{name}.throttle_slopes: expected 1 to {MAX_THROTTLE_SLOPES} "
+                               f"numbers, got shape {tuple(slopes.shape)}")
+        v.require_positive(f"{name}.throttle_slopes", slopes)
         f = _scalars(name, [("power", power), ("omega_rated", omega_rated),
                             ("min_throttle", min_throttle), ("turbo_lag", turbo_lag),
                             ("supercharger", float(bool(supercharger)))],
@@ -259,6 +274,7 @@ class YasimPistonEngine(eqx.Module):
         self.min_throttle, self.turbo_lag = f["min_throttle"], f["turbo_lag"]
         self.supercharger = f["supercharger"]
         self.turbo_mul, self.wastegate_mp, self.rho_rated = turbo, gate, rho_r
+        self.throttle_slopes = slopes
 
     @staticmethod
     def stack(engines) -> YasimPistonEngine:
@@ -419,7 +435,7 @@ def yasim_piston_torque(engine: YasimPistonEngine, controls: EngineControls, ome
     target, lagged = yasim_charge_target(engine, controls, w)
     c = lagged if charge is None else where(engine.supercharger > 0, target, charge)
     m = engine.min_throttle - 0.008 * engine.turbo_mul
-    thr = jnp.clip(controls.throttle, 0.0, 1.0)
+    thr = yasim_throttle_law(engine.throttle_slopes, controls.throttle)
     mp = P * c
     mp = where(running, mp * (m + (1.0 - m) * thr), mp)
     c_safe = where(c > 0, c, 1.0)
@@ -446,6 +462,27 @@ def yasim_piston_torque(engine: YasimPistonEngine, controls: EngineControls, ome
     tau = where((controls.starter != 0) & ~running, tau + 0.15 * unit, tau)
     friction = 0.08 * unit * jnp.minimum(1.0, 2.0 - 2.0 * x)
     return where((w > 0) & (x < 1.0), tau - friction, tau)
+
+
+def yasim_throttle_law(throttle_slopes, throttle):
+    """The throttle law ``g`` of YASim's piston engine, ``MP = p c (m + (1 - m) g)``: with
+    K slopes ``s_k`` over the throttle intervals ``[k/K, (k+1)/K]``,
+    ``g(t) = sum_k s_k clip(K t - k, 0, 1) / sum_k s_k`` at ``t = clip(throttle, 0, 1)``.
+    (docs/model.md, equation 4.27)
+
+    Continuous, piecewise linear, increasing, ``g(0) = 0`` and ``g(1) = 1`` for any
+    positive slopes; equal slopes are YASim's ``g(t) = t`` (with K = 1 returned as ``t``
+    itself). `throttle_slopes` ``(K, *S)``: the slopes on the leading axis, ``S``
+    broadcasting with the throttle's shape (one engine: ``(K,)``; the kernel layout:
+    ``(K, n_engines, *L)``).
+    """
+    t = jnp.clip(throttle, 0.0, 1.0)
+    k_count = throttle_slopes.shape[0]
+    if k_count == 1:
+        return t
+    rising = sum(throttle_slopes[k] * jnp.clip(k_count * t - k, 0.0, 1.0)
+                 for k in range(k_count))
+    return rising / sum(throttle_slopes[k] for k in range(k_count))
 
 
 def yasim_charge_step(engine: YasimPistonEngine, controls: EngineControls, omega_e, charge,

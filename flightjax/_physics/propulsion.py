@@ -42,7 +42,7 @@ import jax.numpy as jnp
 from .._validation import InputError
 from .atmosphere import Air
 from .controls import ENGINE_DEFAULTS
-from .engine import EngineControls, PistonEngine, needs_air, shaft_torque
+from .engine import EngineControls, PistonEngine, YasimPistonEngine, needs_air, shaft_torque
 from .governor import effective_J0, pitch_rate
 from .jet import Jet, JetControls, jet_direction, jet_thrust
 from .layout import keep, to_kernel, total, where
@@ -160,9 +160,17 @@ def prepare_propulsion(propellers: Propeller | None, engines, cg_b, n_lanes: int
             (to_kernel(elements.position_b, 1, n_lanes, batched) - cg,
              to_kernel(elements.axis_b, 1, n_lanes, batched)))
 
-    return PropulsionCoefficients(placed(propellers),
-                                  None if engines is None else jax.tree.map(lanes, engines),
-                                  placed(jets), placed(thrusters))
+    def engine_lanes(engines):
+        if engines is None:
+            return None
+        out = jax.tree.map(lanes, engines)
+        if isinstance(engines, YasimPistonEngine):  # (n, K) -> (K, n, *L): slopes first
+            out = eqx.tree_at(lambda e: e.throttle_slopes, out,
+                              to_kernel(engines.throttle_slopes, 1, n_lanes, batched))
+        return out
+
+    return PropulsionCoefficients(placed(propellers), engine_lanes(engines), placed(jets),
+                                  placed(thrusters))
 
 
 def propulsion_needs_air(pc: PropulsionCoefficients) -> bool:
