@@ -221,8 +221,6 @@ def test_gradient_with_checkpointing_matches_simulate():
     # checkpointing is test_kernel_oracle's forward-mode/grad/finite-difference test)
     g = jax.grad(loss_batch)(ac.surfaces.c0, 10)
     np.testing.assert_allclose(g, g_ref, rtol=1e-10, atol=1e-12 * np.max(np.abs(g_ref)))
-    # a loss on the last state only (save_every = n_steps): segments inside the interval
-    _assert_last_state_gradients(ac, r, states, target, n, (6,))
 
 
 def _assert_last_state_gradients(ac, r, states, target, n, everies):
@@ -245,12 +243,15 @@ def _assert_last_state_gradients(ac, r, states, target, n, everies):
         np.testing.assert_allclose(g, g_ref, rtol=1e-10, atol=1e-12 * np.max(np.abs(g_ref)))
 
 
-@pytest.mark.slow  # the suite's time: one segment of the whole horizon (the default run: 6)
-def test_gradient_of_the_last_state_with_one_checkpoint_segment():
+@pytest.mark.slow  # the suite's time (two more compiled gradients of simulate_batch)
+def test_gradient_of_the_last_state_with_checkpoint_segments_inside_the_interval():
+    """A loss on the last state only (save_every = n_steps): segments of 6 steps inside
+    the one recorded interval, and one segment of the whole horizon."""
     n = 60
-    _assert_last_state_gradients(*_c172_batch_and_target(n=n), n, (n,))
+    _assert_last_state_gradients(*_c172_batch_and_target(n=n), n, (6, n))
 
 
+@pytest.mark.slow  # the suite's time: four compiled gradients (about 100 s on 2 cores)
 def test_checkpointed_gradient_memory_grows_like_the_root_of_the_horizon():
     """XLA's temporary memory of the compiled gradient of a loss on the last state: with
     segments of K ~ sqrt(n) steps it grows like n / K + K (x4 from 64 to 1024 steps),
