@@ -191,6 +191,31 @@ def test_host_and_device_inputs_give_one_program_and_the_same_rollout():
                                    atol=1e-12 * float(np.abs(getattr(ref, k)).max() + 1))
 
 
+def test_the_envelope_from_host_device_or_default_gives_one_program_and_one_status():
+    """simulate_with_status's envelope (default, NumPy, JAX or traced leaves) goes to the
+    compiled program as arguments: the same trajectory and status from one program, a
+    changed limit without a new trace, and under ``jit`` the same values."""
+    ac = fj.load_aircraft(CONFIGS / "uav.toml").aircraft
+    r = fj.trim(ac, 16.0, 100.0)
+    n = 8
+    ref, st = fj.simulate_with_status(ac, r.state, 0.01, n, controls=r.controls)
+    traces = eqx.debug.get_num_traces(rollout)
+    for env in (fj.Envelope(), jax.tree.map(np.asarray, fj.Envelope()),
+                fj.Envelope(max_airspeed=np.float32(200.0))):
+        got, st2 = fj.simulate_with_status(ac, r.state, 0.01, n, controls=r.controls,
+                                           envelope=env)
+        jax.tree.map(np.testing.assert_array_equal, (got, st2), (ref, st))
+    low = fj.Envelope(max_airspeed=10.0)  # the uav trims at 16 m/s: every step outside
+    _, st3 = fj.simulate_with_status(ac, r.state, 0.01, n, controls=r.controls, envelope=low)
+    assert eqx.debug.get_num_traces(rollout) == traces
+    assert bool(st.envelope_ok) and not bool(st3.envelope_ok)
+    assert int(st3.first_out_of_envelope_step) == 0 and int(st3.envelope_flags) == 1
+    inside = jax.jit(lambda m: fj.simulate_with_status(
+        ac, r.state, 0.01, n, controls=r.controls, envelope=fj.Envelope(max_airspeed=m))[1])(
+        jnp.asarray(10.0))
+    jax.tree.map(np.testing.assert_array_equal, inside, st3)
+
+
 def test_derivatives_with_respect_to_every_input_in_both_modes():
     """simulate's derivatives (its custom JVP rule: the looped rollout's, only for the inputs
     that have a tangent) against finite differences in both modes, with respect to a

@@ -171,6 +171,13 @@ def simulate_step(aircraft: Aircraft, state: State, dt, controls: Controls | Non
                                    dt))
 
 
+@functools.cache
+def _default_envelope() -> Envelope:
+    """``Envelope()`` with NumPy leaves, built once (on first use, not at import): its
+    converters are eager JAX operations, a dispatch each per call."""
+    return jax.tree.map(np.asarray, Envelope())
+
+
 def simulate_with_status(aircraft: Aircraft, state0: State, dt, n_steps: int,
                          controls: Controls | None = None, wind_w=None, *,
                          envelope: Envelope | None = None) -> tuple[State, SimStatus]:
@@ -190,11 +197,12 @@ def simulate_with_status(aircraft: Aircraft, state0: State, dt, n_steps: int,
     :func:`simulate`; as there, derivatives are taken through RK4's stages in a loop.
     """
     dt, ctrl, wind = rollout_inputs(aircraft, state0, dt, n_steps, controls, wind_w)
-    envelope = Envelope() if envelope is None else envelope
+    envelope = _default_envelope() if envelope is None else envelope
     if not isinstance(envelope, Envelope):
         raise InputError(f"envelope: expected a flightjax.Envelope, got "
                          f"{type(envelope).__name__}")
-    envelope = jax.tree.map(lambda x: jnp.asarray(x, state0.v_w.dtype), envelope)
+    dtype = state0.v_w.dtype
+    envelope = jax.tree.map(lambda x: host_or_traced(x, dtype), envelope)
     return _simulate(aircraft, state0, dt, ctrl, wind, _one(state0), n_steps=n_steps,
                      envelope=envelope)
 
