@@ -331,11 +331,13 @@ def _bounded_from_config(config, p):
     return fj.Param(p)
 
 
-def yasim_engine(aircraft):
+def yasim_engine(aircraft, throttle_slopes=1):
     """`aircraft` with its piston engine replaced by YASim's (:class:`fj.YasimPistonEngine`)
-    of the same sea-level power at :data:`YASIM_ENGINE_RPM`."""
+    of the same sea-level power at :data:`YASIM_ENGINE_RPM`, with a throttle law of
+    `throttle_slopes` equal slopes (docs/model.md, equation 4.27: YASim's line)."""
     return aircraft.replace(engines=fj.YasimPistonEngine.stack([
-        fj.YasimPistonEngine(float(p), YASIM_ENGINE_RPM * np.pi / 30)
+        fj.YasimPistonEngine(float(p), YASIM_ENGINE_RPM * np.pi / 30,
+                             throttle_slopes=np.ones(throttle_slopes))
         for p in np.atleast_1d(aircraft.engines.power_sl)]))
 
 
@@ -437,6 +439,10 @@ def main() -> int:
                     "torque at a throttle setting, equations 4.16-4.17) at the same power "
                     f"and {YASIM_ENGINE_RPM:g} rpm, and fit its min_throttle within "
                     f"{MIN_THROTTLE_BOUNDS}")
+    ap.add_argument("--throttle-slopes", type=int, default=0, metavar="K",
+                    help="with --yasim-engine: fit its throttle law (docs/model.md, equation "
+                    "4.27) as K slopes over equal throttle intervals, from YASim's line, with "
+                    "the first group; the last slope is the scale's reference (held)")
     ap.add_argument("--extra", action="append", default=[], metavar="PATTERN=LO:HI[@G]",
                     help="also fit PATTERN, bounded to [LO, HI], with parameter group G "
                     f"(1..{len(GROUPS)}; default 1); repeatable")
@@ -547,7 +553,9 @@ def main() -> int:
                                      ("no-slipstream", args.no_slipstream),
                                      ("control-slipstream", args.control_slipstream),
                                      ("jsbsim-mass", args.jsbsim_mass),
-                                     ("yasim-engine", args.yasim_engine)) if on]
+                                     ("yasim-engine", args.yasim_engine),
+                                     (f"throttle-slopes{args.throttle_slopes}",
+                                      args.throttle_slopes > 1)) if on]
     variant += [f"{p}={lo:g}:{hi:g}@{extra_group[p] + 1}" for p, (lo, hi) in extra.items()]
     variant += [f"train-at-{e}" for e in args.train_at]
     variant += [f"weight-{k}={v:g}" for k, v in weights.items() if WEIGHTS.get(k) != v]
@@ -557,10 +565,17 @@ def main() -> int:
         wb = fj.jsbsim.trim_point(MODEL[0], TRAIN[0][0], TRAIN[0][1])
         cfg = dataclasses.replace(cfg, aircraft=cfg.aircraft.with_mass_properties(
             wb["mass_kg"], wb["inertia_b_kgm2"]))
+    if args.throttle_slopes and not args.yasim_engine:
+        ap.error("--throttle-slopes: needs --yasim-engine")
+    if not 0 <= args.throttle_slopes <= 16:
+        ap.error("--throttle-slopes: K must be in 1..16")
     if args.yasim_engine:
-        cfg = dataclasses.replace(cfg, aircraft=yasim_engine(cfg.aircraft))
+        k_slopes = max(args.throttle_slopes, 1)
+        cfg = dataclasses.replace(cfg, aircraft=yasim_engine(cfg.aircraft, k_slopes))
         groups = [(name, [p.replace("engine.power_sl", "engine.power") for p in pats])
                   for name, pats in groups]
+        groups[0] = (groups[0][0], groups[0][1] + [f"prop.engine.throttle_slopes[{k}]"
+                                                   for k in range(k_slopes - 1)])
         extra = {"prop.engine.min_throttle": MIN_THROTTLE_BOUNDS, **extra}
         extra_group["prop.engine.min_throttle"] = 0
     for p, g in extra_group.items():
