@@ -441,8 +441,9 @@ def main() -> int:
                     f"{MIN_THROTTLE_BOUNDS}")
     ap.add_argument("--throttle-slopes", type=int, default=0, metavar="K",
                     help="with --yasim-engine: fit its throttle law (docs/model.md, equation "
-                    "4.27) as K slopes over equal throttle intervals, from YASim's line, with "
-                    "the first group; the last slope is the scale's reference (held)")
+                    "4.27) as K slopes over equal throttle intervals, from YASim's line, as a "
+                    "group of its own after the first; the first slope (closed throttle) is "
+                    "the scale's reference (held)")
     ap.add_argument("--extra", action="append", default=[], metavar="PATTERN=LO:HI[@G]",
                     help="also fit PATTERN, bounded to [LO, HI], with parameter group G "
                     f"(1..{len(GROUPS)}; default 1); repeatable")
@@ -574,13 +575,20 @@ def main() -> int:
         cfg = dataclasses.replace(cfg, aircraft=yasim_engine(cfg.aircraft, k_slopes))
         groups = [(name, [p.replace("engine.power_sl", "engine.power") for p in pats])
                   for name, pats in groups]
-        groups[0] = (groups[0][0], groups[0][1] + [f"prop.engine.throttle_slopes[{k}]"
-                                                   for k in range(k_slopes - 1)])
         extra = {"prop.engine.min_throttle": MIN_THROTTLE_BOUNDS, **extra}
         extra_group["prop.engine.min_throttle"] = 0
     for p, g in extra_group.items():
         if g < len(groups):
             groups[g] = (groups[g][0], groups[g][1] + [p])
+    if args.throttle_slopes > 1:
+        # a group of its own after the first (whose fit, with its holds, stays that of
+        # --yasim-engine). The first interval's slope is the reference (held): the
+        # closed-throttle end, which the flights see least; a slope the data cannot
+        # determine is then held equal to it (its prior, 1), a local choice (the law is
+        # normalised by the slopes' sum)
+        groups.insert(1, ("the engine's throttle law (equation 4.27)",
+                          [f"prop.engine.throttle_slopes[{k}]"
+                           for k in range(1, args.throttle_slopes)]))
     t0 = time.perf_counter()
     train = record(TRAIN, TRAIN_SECONDS, args.thrust_from_jsbsim)
     held = record(HELD_OUT, SECONDS, args.thrust_from_jsbsim)

@@ -100,6 +100,10 @@ def test_the_slopes_are_fitted_from_yasims_line(c172):
     sp = fj.ParameterSpace(ac4, ["prop.engine.throttle_slopes[0]",
                                  "prop.engine.throttle_slopes[1]"])
     assert sp.transforms == ["log", "log"] and list(sp.nominal_values) == [1.0, 1.0]
+    # YASim's line (one slope) has nothing to fit, and says how to get a law that has
+    assert not any("throttle_slopes" in n for n in fj.coefficient_names(ac))
+    with pytest.raises(fj.InputError, match=r"throttle_slopes = \[1\.0, 1\.0, 1\.0, 1\.0\]"):
+        fj.ParameterSpace(ac, ["prop.engine.throttle_slopes*"])
     controls = eqx.tree_at(lambda c: c.throttle, r.controls, 0.4)
 
     @jax.jit

@@ -107,6 +107,8 @@ def _entries(aircraft: Aircraft):
     def add(prefix, leaf_path, leaf, names, table):
         for field, transform in table.items():
             a = np.asarray(getattr(leaf, field))
+            if field == "throttle_slopes" and a.shape[-1] == 1:
+                continue  # YASim's line (equation 4.27): one slope shapes nothing
             for i, name in enumerate(names):
                 sub = a[i]
                 if sub.ndim == 0:
@@ -205,8 +207,13 @@ class ParameterSpace:
             if not hits:
                 near = [e[0] for e in entries if sel.pattern.split(".")[-1].split("[")[0]
                         in e[0]][:6]
+                hint = ("; a piston engine with YASim's straight throttle law has no slopes "
+                        "to fit: give it K equal ones first (config: throttle_slopes = "
+                        "[1.0, 1.0, 1.0, 1.0]; docs/model.md, equation 4.27)"
+                        if "throttle_slopes" in sel.pattern else "")
                 raise InputError(f"fit: pattern {sel.pattern!r} selects no coefficient"
-                                 + (f"; names look like {', '.join(near)}" if near else ""))
+                                 + (f"; names look like {', '.join(near)}" if near else "")
+                                 + hint)
             taken = [j for j in hits if j in assign]
             if taken:
                 raise InputError(f"fit: {entries[taken[0]][0]!r} is selected twice (by "
