@@ -134,8 +134,23 @@ def fmt(x, d=3):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--out", default=str(ROOT / "docs" / "jsbsim-thrust.md"))
+    ap.add_argument("--out", default=None,
+                    help="the report (default docs/jsbsim-thrust.md; with --fitted, "
+                    "out/jsbsim-thrust-<its name>.md)")
+    ap.add_argument("--fitted", type=pathlib.Path, default=MODELS["fitted"],
+                    help="the fitted model compared (default the official fit's "
+                    "docs/c172-fitted-to-jsbsim.toml; e.g. a variant's out/fit-jsbsim-*.toml)")
     args = ap.parse_args(argv)
+    MODELS["fitted"] = args.fitted.resolve()
+    official_fit = MODELS["fitted"] == ROOT / "docs" / "c172-fitted-to-jsbsim.toml"
+    if args.out is None:
+        args.out = str(ROOT / "docs" / "jsbsim-thrust.md" if official_fit
+                       else ROOT / "out" / f"jsbsim-thrust-{args.fitted.stem}.md")
+        pathlib.Path(args.out).parent.mkdir(exist_ok=True)
+    try:
+        fitted_name = MODELS["fitted"].relative_to(ROOT).as_posix()
+    except ValueError:
+        fitted_name = str(MODELS["fitted"])
     warnings.simplefilter("ignore")
     t0 = time.perf_counter()
     acs = {k: fj.load_aircraft(p).aircraft for k, p in MODELS.items()}
@@ -148,10 +163,11 @@ def main(argv=None) -> int:
                 print(V, h, g, pts[V, h, g], file=sys.stderr, flush=True)
     names = ["JSBSim", *MODELS]
     L = ["# JSBSim's c172p propeller against flightjax's model in steady flight", "",
-         f"Measured {datetime.date.today()} with `python benchmarks/jsbsim_thrust.py` "
+         f"Measured {datetime.date.today()} with `python benchmarks/jsbsim_thrust.py"
+         f"{'' if official_fit else ' --fitted ' + fitted_name}` "
          f"({time.perf_counter() - t0:.0f} s). JSBSim's own trim (`fj.jsbsim.trim_point`) "
          "and `fj.trim` of the config (`configs/c172.toml`) and of the fitted model "
-         "(`docs/c172-fitted-to-jsbsim.toml`, docs/fit-jsbsim.md) at each speed, altitude "
+         f"(`{fitted_name}`) at each speed, altitude "
          "and climb angle; '-' where a trim fails (not enough power). The thrust a trim "
          "needs is the drag plus `W sin(gamma)`: it compares the drag (and the weight: "
          "JSBSim's c172p is lighter than the config); the throttle that gives it compares "
