@@ -20,7 +20,9 @@ only, so older revisions run unchanged):
 - ``fit``: a second output-error fit (its programs compiled) of a 4 s 3-2-1-1 flight,
   ``["wing*.c0"]`` from 1.3 times the truth, at most 10 iterations;
 - ``single``: ``flightjax.simulate`` of one aircraft, 2000 steps;
-- ``trim``: ``flightjax.trim`` at 50 m/s and 1500 m (compiled).
+- ``trim``: ``flightjax.trim`` at 50 m/s and 1500 m (compiled);
+- ``call``, ``status``: a 10-step call of ``flightjax.simulate`` and of
+  ``flightjax.simulate_with_status`` (a call's own cost: its checks and its dispatch).
 
 Both packages share one JAX: a revision that configures JAX when imported (revisions
 before the one-kernel change set one CPU device per core) does it for both; every
@@ -39,7 +41,7 @@ import tempfile
 from compare_revisions import CASES, _worktree
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-MEASUREMENTS = ("gradient", "fit", "single", "trim")
+MEASUREMENTS = ("gradient", "fit", "single", "trim", "call", "status")
 
 _WORKER = r'''
 import importlib, json, sys, time, warnings
@@ -63,6 +65,10 @@ def make(fj):
         return lambda: fj.fit(guess, data, ["wing*.c0"], steps=10).theta
     if what == "single":
         return lambda: fj.simulate(ac, r.state, DT, 2000, controls=r.controls).p_w
+    if what == "call":
+        return lambda: fj.simulate(ac, r.state, DT, 10, controls=r.controls).p_w
+    if what == "status":
+        return lambda: fj.simulate_with_status(ac, r.state, DT, 10, controls=r.controls)
     if what == "trim":
         return lambda: fj.trim(ac, 50.0, 1500.0).state.v_w
     raise SystemExit(f"unknown measurement {what!r}")
