@@ -244,6 +244,63 @@ def test_cruise_only_flight_says_stall_parameters_are_not_identifiable(c172):
     assert any("held at its prior value" in str(w.message) for w in caught)
 
 
+def test_a_hold_that_costs_the_fit_is_undone(c172, stall_data, tmp_path):
+    """With a threshold no standard error meets, every parameter is a candidate for a
+    hold: the fuselage's control gain (a zero Jacobian column) is held, since its hold
+    leaves the loss as it was; holding the wing's c0 or cz at the start's value (20 % off
+    the truth) raises the loss, so each hold is undone and the parameter kept free, at
+    the value it had before (the same fit as without those holds, bit for bit: the point
+    is restored). A fit checkpointed in the refit of an undone hold resumes bit for bit."""
+    truth, _ = c172
+    ac = eqx.tree_at(lambda a: (a.surfaces.c0, a.surfaces.cz), truth,
+                     (truth.surfaces.c0 * 1.2, truth.surfaces.cz * 0.8))
+    short = stall_data.crop(0.0, 4.0)
+    sel = ["wing*.c0", "wing*.cz", "fuselage.control_gain[0]"]
+    kw = dict(method="equation_error", weights=WEIGHTS, steps=20, iterations_per_call=2)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", IdentifiabilityWarning)
+        res = fit(ac, short, sel, identifiability_threshold=1e-12, **kw)
+    assert res.fixed == ("fuselage.control_gain[0]",)
+    assert sorted(res.kept) == ["wing*.c0", "wing*.cz"]
+    assert "kept free, holding them at their prior cost the fit" in res.message
+    assert "(not identifiable alone: kept" in res.table()
+    assert sum("kept free: holding it at its prior raised the loss" in str(w.message)
+               for w in caught) == 2
+    # the same point as the fit whose only hold is the control gain's
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", IdentifiabilityWarning)
+        one = fit(ac, short, sel, **kw)
+    assert one.fixed == ("fuselage.control_gain[0]",) and not one.kept
+    np.testing.assert_array_equal(res.theta, one.theta)
+    # its loss evaluated by the loss program (another compiled program than the solver's)
+    assert res.loss_history[-1] == pytest.approx(one.loss_history[-1], rel=1e-12)
+    np.testing.assert_allclose(res.values[:2] / res.initial[:2], [1 / 1.2, 1 / 0.8],
+                               rtol=0.01)  # the truth recovered
+
+    from flightjax._identification.checkpoint import FitCheckpointer
+
+    ck = FitCheckpointer(tmp_path / "fit.npz", "problem", every=2)
+    n_first = len(one.loss_history)  # then the refit of the first hold to be undone
+
+    class Stop(Exception):
+        pass
+
+    def stop(state):
+        ck(state)
+        if len(state["history"]) > n_first + 1:
+            raise Stop
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", IdentifiabilityWarning)
+        with pytest.raises(Stop):
+            fit(ac, short, sel, identifiability_threshold=1e-12, checkpoint=stop, **kw)
+        state = ck.load()
+        assert n_first < len(state["history"]) < len(res.loss_history)
+        resumed = fit(ac, short, sel, identifiability_threshold=1e-12, resume=state, **kw)
+    assert resumed.loss_history == res.loss_history and resumed.kept == res.kept
+    np.testing.assert_array_equal(resumed.theta, res.theta)
+
+
 def test_bad_data_is_a_clear_error(c172, stall_data):
     ac, _ = c172
     no_controls = stall_data.replace(throttle=None)

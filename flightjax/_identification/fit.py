@@ -51,12 +51,15 @@ class FitResult(eqx.Module):
     - `identifiable`: ``(p,)`` bool, relative standard error below the threshold.
     - `loss_history`: tuple of the losses ``0.5 |r|^2 / n``, the start's first, then one
       per iteration (a refit after holding a parameter at its prior starts with the loss
-      there).
+      there; an undone hold adds the loss before it, where the fit goes on).
     - `status`: ``"converged"``, ``"max_iterations"`` or ``"diverged"``.
     - `message`: what happened, in words; `warnings`: tuple of identifiability warnings.
     - `fixed`: names of the parameters held at their prior because the data could not
       determine them (``fit(unidentifiable="fix")``); their `std_errors` are those they had
       when last free, their rows of `correlation` NaN.
+    - `kept`: names of the parameters whose standard error was above the threshold but
+      whose hold at the prior raised the loss (they are determined together with
+      others, so they stay free; flagged as not identifiable, with their correlations).
     """
 
     aircraft: Aircraft
@@ -72,6 +75,7 @@ class FitResult(eqx.Module):
     message: str = eqx.field(static=True, default="")
     warnings: tuple[str, ...] = eqx.field(static=True, converter=tuple, default=())
     fixed: tuple[str, ...] = eqx.field(static=True, converter=tuple, default=())
+    kept: tuple[str, ...] = eqx.field(static=True, converter=tuple, default=())
 
     def table(self, true_values: dict | None = None) -> str:
         """A text report: initial, fitted, standard error (and true value if known)."""
@@ -87,6 +91,8 @@ class FitResult(eqx.Module):
                 row += f" {t:12.6g}" if t is not None else f" {'':12s}"
             if n in self.fixed:
                 row += "  (not identifiable: held at its prior)"
+            elif n in self.kept:
+                row += "  (not identifiable alone: kept, its hold cost the fit)"
             elif not self.identifiable[i]:
                 row += "  (not identifiable)"
             lines.append(row)
@@ -364,7 +370,12 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
       :class:`Param` has one, else the starting aircraft's value) and the others are fitted
       again: after each fit the worst-determined parameter above the threshold is fixed,
       one at a time, until every free parameter is identified; each refit gets up to
-      `steps` iterations more. The fixed ones are in the result's `fixed`, with the
+      `steps` iterations more. A hold must be free: when the refit's loss ends above the
+      loss before the hold by more than :func:`_hold_margin` (0.1 %, or the
+      likelihood-ratio test's margin for small data), the hold is undone (the fit goes on
+      from the point before it) and the parameter stays free, in the result's `kept`:
+      its standard error is large because it trades off with others, not because the
+      data cannot see it. The fixed ones are in the result's `fixed`, with the
       standard error they had when last free. With ``"report"`` they are only flagged
       (they may then drift to values with no physical meaning).
     - `callback`: called as ``callback(iteration, loss, grad_norm)`` after each compiled
@@ -419,6 +430,9 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
     prior = _prior_theta(space)
     free = np.ones(n_par)
     se_fixed = np.full(n_par, np.nan)  # the standard error a fixed parameter had when free
+    kept = np.zeros(n_par)  # 1: holding it at its prior cost the fit (kept free)
+    # the point before the hold under test: (index, theta, local, loss, converged)
+    undo: tuple | None = None
     history: list[float] = []
     done = phase_start = 0
     state = None  # the optimizer's own state within the phase
@@ -431,16 +445,20 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
 
             raise CheckpointError(f"resume: the saved fit has {sorted(trees)}, this fit "
                                   "needs its phase (saved by another flightjax version?)")
-        ph = restore_like({"free": jnp.asarray(free, dtype), "se_fixed": jnp.asarray(
-            se_fixed, dtype), "start": jnp.asarray(0)}, trees["phase"], "phase")
-        free, se_fixed = np.asarray(ph["free"], float), np.asarray(ph["se_fixed"], float)
+        ph = restore_like(_phase_tree(free, se_fixed, 0, kept, None, theta, local, dtype),
+                          trees["phase"], "phase")
+        # copies: the phase's arrays change in place (a held or kept parameter)
+        free, se_fixed = np.array(ph["free"], float), np.array(ph["se_fixed"], float)
+        kept = np.array(ph["kept"], float)
         phase_start = int(ph["start"])
+        if int(ph["undo_index"]) >= 0:
+            undo = (int(ph["undo_index"]), ph["undo_theta"], ph["undo_local"],
+                    float(ph["undo_loss"]), bool(ph["undo_converged"]))
         done, history = int(resume["iteration"]), list(resume["history"])
         state = resume
     theta = space.clip(jnp.where(jnp.asarray(free) > 0, theta, prior))
     while True:
-        phase = {"free": jnp.asarray(free, dtype), "se_fixed": jnp.asarray(se_fixed, dtype),
-                 "start": jnp.asarray(phase_start)}
+        phase = _phase_tree(free, se_fixed, phase_start, kept, undo, theta, local, dtype)
 
         def save(st, phase=phase):
             st["trees"]["phase"] = phase
@@ -454,6 +472,17 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
         state = None
         theta, local, history, done = out["theta"], out["local"], out["history"], out["done"]
         status, message, info = out["status"], out["message"], out["info"]
+        if undo is not None:  # was the last hold free? (the module docstring's rule)
+            i_u, theta_u, local_u, loss_u, converged_u = undo
+            undo = None
+            loss_now = float(_loss_program(model)(theta, local, problem.arrays))
+            if not loss_now <= loss_u * (1.0 + _hold_margin(problem.n_residuals)):
+                # the data determine it (with the others): undo the hold, keep it free
+                theta, local = theta_u, local_u
+                free[i_u], se_fixed[i_u], kept[i_u] = 1.0, np.nan, 1.0
+                status, message, info = ("converged" if converged_u else "max_iterations",
+                                         "", None)
+                history.append(loss_u)  # the fit goes on from the point before the hold
         if info is None:  # a zero-iteration call gives the information matrix at the result
             _, _, _, _, info = _lm_program(model, 0, tol)(
                 theta, local, jnp.asarray(1e-3, dtype), problem.arrays,
@@ -461,12 +490,14 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
         cov = covariance(problem, **info)
         se_theta = np.sqrt(np.maximum(np.diag(cov), 0.0))
         se_theta = np.where(free > 0, se_theta, se_fixed)
-        worst = [i for i in np.argsort(-se_theta) if free[i] > 0
+        worst = [i for i in np.argsort(-se_theta) if free[i] > 0 and not kept[i] > 0
                  and not se_theta[i] < identifiability_threshold]
         if (unidentifiable != "fix" or not worst or status == "diverged"
                 or np.sum(free) <= 1):
             break
         i = int(worst[0])  # hold the worst-determined parameter at its prior; fit again
+        undo = (i, theta, local, float(_loss_program(model)(theta, local, problem.arrays)),
+                status == "converged")
         free[i], se_fixed[i] = 0.0, se_theta[i]
         theta = theta.at[i].set(prior[i])
         phase_start = done
@@ -485,6 +516,10 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
     fixed = [space.names[i] for i in range(n_par) if free[i] == 0]
     if fixed:
         message += f"; held at their prior (not identifiable): {', '.join(fixed)}"
+    costly = [space.names[i] for i in range(n_par) if kept[i] > 0]
+    if costly:
+        message += ("; kept free, holding them at their prior cost the fit: "
+                    + ", ".join(costly))
     free_idx = free > 0
     corr = np.full((n_par, n_par), np.nan)
     sub = cov[np.ix_(free_idx, free_idx)]
@@ -499,12 +534,42 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
         if not ident[i]:
             notes.append(f"{name} is not identifiable from this data (standard error of the "
                          f"fitted parameter {se_theta[i]:.3g} > {identifiability_threshold})"
-                         + ("; held at its prior value" if free[i] == 0 else ""))
+                         + ("; held at its prior value" if free[i] == 0 else "")
+                         + ("; kept free: holding it at its prior raised the loss (it is "
+                            "determined together with others)" if kept[i] > 0 else ""))
     for n in notes:
         warnings.warn(n, IdentifiabilityWarning, stacklevel=2)
     return FitResult(space.apply(theta), np.asarray(theta), list(space.names),
                      space.nominal_values, values, se_values, corr, ident,
-                     history, status, message, notes, fixed)
+                     history, status, message, notes, fixed, costly)
+
+
+#: A hold at the prior is free when the refitted loss is within this fraction of the loss
+#: before it (or within the likelihood-ratio margin, see :func:`_hold_margin`).
+HOLD_LOSS_TOLERANCE = 1e-3
+_CHI2_1_95 = 3.841  # the 95 % point of chi-squared with one degree of freedom
+
+
+def _hold_margin(n_residuals: int) -> float:
+    """The relative rise of the loss (``0.5 |r|^2 / n``) that a hold may cost and still
+    count as free: the likelihood-ratio test's 95 % point for one parameter, ``3.84 /
+    n``, with the residual variance estimated by the loss, floored by
+    :data:`HOLD_LOSS_TOLERANCE` (the optimiser's stopping noise; residuals of flight data
+    are correlated in time, so ``n`` overstates the independent samples)."""
+    return max(_CHI2_1_95 / max(n_residuals, 1), HOLD_LOSS_TOLERANCE)
+
+
+def _phase_tree(free, se_fixed, start, kept, undo, theta, local, dtype) -> dict:
+    """The fit's phase as arrays (the checkpoint's ``phase`` tree): which parameters are
+    free, held or kept, where the phase started, and the point before a hold under test
+    (`undo`; None: none, an index of -1 and the current point as placeholders)."""
+    i, th, loc, loss, conv = (-1, theta, local, 0.0, False) if undo is None else undo
+    return {"free": jnp.asarray(free, dtype), "se_fixed": jnp.asarray(se_fixed, dtype),
+            "start": jnp.asarray(start), "kept": jnp.asarray(kept, dtype),
+            "undo_index": jnp.asarray(i), "undo_theta": jnp.asarray(th, dtype),
+            "undo_local": loc,
+            "undo_loss": jnp.asarray(loss, dtype), "undo_converged": jnp.asarray(float(conv),
+                                                                                   dtype)}
 
 
 def _prior_theta(space) -> jax.Array:
