@@ -663,9 +663,11 @@ def main() -> int:
     lines.append(f"| config (no fit) | 0 | | {four(*before['train'][1])} | "
                  f"{four(*before['held'][1])} | |")
     for name, n, res, t, e_tr, e_ho, fixed in stages:
-        lines.append(f"| + {name} | {n} | {res.message.split('; held')[0]}, loss "
+        kept = f"; kept (a hold cost the fit): {', '.join(res.kept)}" if res.kept else ""
+        lines.append(f"| + {name} | {n} | "
+                     f"{res.message.split('; held')[0].split('; kept')[0]}, loss "
                      f"{res.loss_history[0]:.4g} -> {res.loss_history[-1]:.4g}, {t:.0f} s | "
-                     f"{four(*e_tr)} | {four(*e_ho)} | {', '.join(fixed) or 'none'} |")
+                     f"{four(*e_tr)} | {four(*e_ho)} | {', '.join(fixed) or 'none'}{kept} |")
     lines += ["", "## Per flight (after the last fit; before it in brackets)", "",
               "| flight | condition | manoeuvre | 20 s: airspeed, altitude, pitch, roll | "
               "5 s: airspeed, altitude, pitch, roll |", "|---|---|---|---|---|"]
