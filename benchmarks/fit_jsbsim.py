@@ -439,6 +439,9 @@ def main() -> int:
                     "torque at a throttle setting, equations 4.16-4.17) at the same power "
                     f"and {YASIM_ENGINE_RPM:g} rpm, and fit its min_throttle within "
                     f"{MIN_THROTTLE_BOUNDS}")
+    ap.add_argument("--unidentifiable", choices=("fix", "fix-if-free"), default="fix",
+                    help="fj.fit's rule for a parameter the data cannot determine (default "
+                    "fix; fix-if-free undoes a hold that raises the loss)")
     ap.add_argument("--throttle-slopes", type=int, default=0, metavar="K",
                     help="with --yasim-engine: fit its throttle law (docs/model.md, equation "
                     "4.27) as K slopes over equal throttle intervals, from YASim's line, as a "
@@ -556,7 +559,9 @@ def main() -> int:
                                      ("jsbsim-mass", args.jsbsim_mass),
                                      ("yasim-engine", args.yasim_engine),
                                      (f"throttle-slopes{args.throttle_slopes}",
-                                      args.throttle_slopes > 1)) if on]
+                                      args.throttle_slopes > 1),
+                                     ("fix-if-free", args.unidentifiable == "fix-if-free"))
+               if on]
     variant += [f"{p}={lo:g}:{hi:g}@{extra_group[p] + 1}" for p, (lo, hi) in extra.items()]
     variant += [f"train-at-{e}" for e in args.train_at]
     variant += [f"weight-{k}={v:g}" for k, v in weights.items() if WEIGHTS.get(k) != v]
@@ -612,7 +617,7 @@ def main() -> int:
             warnings.simplefilter("ignore", fj.IdentifiabilityWarning)
             res = fj.fit(aircraft, train, bounded(cfg.aircraft, selected, extra), dt=DT,
                          segment_seconds=segment, steps=steps, tol=TOL, method=args.method,
-                         weights=weights,
+                         weights=weights, unidentifiable=args.unidentifiable,
                          callback=lambda i, loss, g: print(f"  {name}: iteration {i}: loss "
                                                            f"{loss:.5g}", file=sys.stderr))
         aircraft = res.aircraft

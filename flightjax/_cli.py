@@ -549,9 +549,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--horizon", nargs="+", type=float, default=[5.0, 20.0], metavar="S",
                    help="prediction horizons of --validate, s (default 5 20: each flight "
                    "cut into windows of that length, each predicted from its measured start)")
-    p.add_argument("--unidentifiable", choices=("fix", "report"), default="fix",
+    p.add_argument("--unidentifiable", choices=("fix", "fix-if-free", "report"),
+                   default="fix",
                    help="a parameter the data cannot determine: hold it at the config's "
-                   "value and fit the rest again (fix, default), or only report it")
+                   "value and fit the rest again (fix, default), the same but undo a hold "
+                   "that raises the loss (fix-if-free), or only report it")
     p.add_argument("--out", default=None, help="write the fitted aircraft to this TOML file")
     p.add_argument("--plot", default=None,
                    help="PNG of measured vs simulated trajectories before and after")

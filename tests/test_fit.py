@@ -245,18 +245,20 @@ def test_cruise_only_flight_says_stall_parameters_are_not_identifiable(c172):
 
 
 def test_a_hold_that_costs_the_fit_is_undone(c172, stall_data, tmp_path):
-    """With a threshold no standard error meets, every parameter is a candidate for a
-    hold: the fuselage's control gain (a zero Jacobian column) is held, since its hold
-    leaves the loss as it was; holding the wing's c0 or cz at the start's value (20 % off
-    the truth) raises the loss, so each hold is undone and the parameter kept free, at
-    the value it had before (the same fit as without those holds, bit for bit: the point
-    is restored). A fit checkpointed in the refit of an undone hold resumes bit for bit."""
+    """unidentifiable="fix-if-free", with a threshold no standard error meets: every
+    parameter is a candidate for a hold. The fuselage's control gain (a zero Jacobian
+    column) is held, since its hold leaves the loss as it was; holding the wing's c0 or
+    cz at the start's value (20 % off the truth) raises the loss, so each hold is undone
+    and the parameter kept free, at the value it had before (the same fit as without
+    those holds, bit for bit: the point is restored). A fit checkpointed in the refit of
+    an undone hold resumes bit for bit."""
     truth, _ = c172
     ac = eqx.tree_at(lambda a: (a.surfaces.c0, a.surfaces.cz), truth,
                      (truth.surfaces.c0 * 1.2, truth.surfaces.cz * 0.8))
     short = stall_data.crop(0.0, 4.0)
     sel = ["wing*.c0", "wing*.cz", "fuselage.control_gain[0]"]
-    kw = dict(method="equation_error", weights=WEIGHTS, steps=20, iterations_per_call=2)
+    kw = dict(method="equation_error", weights=WEIGHTS, steps=20, iterations_per_call=2,
+              unidentifiable="fix-if-free")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", IdentifiabilityWarning)
         res = fit(ac, short, sel, identifiability_threshold=1e-12, **kw)
@@ -266,11 +268,15 @@ def test_a_hold_that_costs_the_fit_is_undone(c172, stall_data, tmp_path):
     assert "(not identifiable alone: kept" in res.table()
     assert sum("kept free: holding it at its prior raised the loss" in str(w.message)
                for w in caught) == 2
-    # the same point as the fit whose only hold is the control gain's
+    # the same point as the fit whose only hold is the control gain's; the default "fix"
+    # holds all three (every standard error is above the threshold)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", IdentifiabilityWarning)
         one = fit(ac, short, sel, **kw)
+        every = fit(ac, short, sel, identifiability_threshold=1e-12,
+                    **{**kw, "unidentifiable": "fix"})
     assert one.fixed == ("fuselage.control_gain[0]",) and not one.kept
+    assert len(every.fixed) == 2 and not every.kept  # the last free one is never held
     np.testing.assert_array_equal(res.theta, one.theta)
     # its loss evaluated by the loss program (another compiled program than the solver's)
     assert res.loss_history[-1] == pytest.approx(one.loss_history[-1], rel=1e-12)
@@ -343,7 +349,8 @@ def test_a_parameter_the_data_cannot_see_is_held_at_its_prior(c172, stall_data):
                       weights=WEIGHTS, unidentifiable="report")
     assert not flagged.fixed and not flagged.identifiable[1]
     assert flagged.theta[1] == pytest.approx(np.log(3.0))  # untouched, not fitted
-    with pytest.raises(fj.InputError, match="unidentifiable: must be 'fix' or 'report'"):
+    with pytest.raises(fj.InputError,
+                       match="unidentifiable: must be 'fix', 'fix-if-free' or 'report'"):
         fit(ac, short, sel, method="equation_error", unidentifiable="drop")
 
 

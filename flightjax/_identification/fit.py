@@ -365,19 +365,21 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
       The test runs after every iteration; the result is the point where it first held.
     - `identifiability_threshold`: largest standard error of ``theta`` (for log-scaled
       coefficients: the relative error) at which a parameter counts as identified.
-    - `unidentifiable`: ``"fix"`` (default) or ``"report"``. With ``"fix"``, a parameter the
-      data cannot determine is held at its prior value (the prior's mean if its
-      :class:`Param` has one, else the starting aircraft's value) and the others are fitted
-      again: after each fit the worst-determined parameter above the threshold is fixed,
-      one at a time, until every free parameter is identified; each refit gets up to
-      `steps` iterations more. A hold must be free: when the refit's loss ends above the
-      loss before the hold by more than :func:`_hold_margin` (0.1 %, or the
-      likelihood-ratio test's margin for small data), the hold is undone (the fit goes on
-      from the point before it) and the parameter stays free, in the result's `kept`:
-      its standard error is large because it trades off with others, not because the
-      data cannot see it. The fixed ones are in the result's `fixed`, with the
-      standard error they had when last free. With ``"report"`` they are only flagged
-      (they may then drift to values with no physical meaning).
+    - `unidentifiable`: ``"fix"`` (default), ``"fix-if-free"`` or ``"report"``. With
+      ``"fix"``, a parameter the data cannot determine is held at its prior value (the
+      prior's mean if its :class:`Param` has one, else the starting aircraft's value) and
+      the others are fitted again: after each fit the worst-determined parameter above the
+      threshold is fixed, one at a time, until every free parameter is identified; each
+      refit gets up to `steps` iterations more. The fixed ones are in the result's
+      `fixed`, with the standard error they had when last free. ``"fix-if-free"`` holds
+      only where the hold is free: when the refit's loss ends above the loss before the
+      hold by more than :func:`_hold_margin` (0.1 %, or the likelihood-ratio test's margin
+      for small data), the hold is undone (the fit goes on from the point before it) and
+      the parameter stays free, in the result's `kept` (its standard error is large
+      because it trades off with others, not because the data cannot see it; without a
+      prior or tight bounds it may then go where the others let it: docs/identification.md,
+      "Holds that cost the fit"). With ``"report"`` they are only flagged (they may then
+      drift to values with no physical meaning).
     - `callback`: called as ``callback(iteration, loss, grad_norm)`` after each compiled
       call.
     - `iterations_per_call`: iterations run by one compiled call (between callbacks and
@@ -410,8 +412,10 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
     chunk = iterations_per_call
     if not isinstance(chunk, int) or isinstance(chunk, bool) or chunk < 1:
         raise InputError(f"iterations_per_call: must be a positive integer, got {chunk!r}")
-    if unidentifiable not in ("fix", "report"):
-        raise InputError(f"unidentifiable: must be 'fix' or 'report', got {unidentifiable!r}")
+    if unidentifiable not in ("fix", "fix-if-free", "report"):
+        raise InputError("unidentifiable: must be 'fix', 'fix-if-free' or 'report', got "
+                         f"{unidentifiable!r}")
+    undo_costly = unidentifiable == "fix-if-free"
     problem = make_problem(aircraft, data, fit, method=method, dt=dt,
                            segment_seconds=segment_seconds, weights=weights)
     if devices is not None:
@@ -430,7 +434,7 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
     prior = _prior_theta(space)
     free = np.ones(n_par)
     se_fixed = np.full(n_par, np.nan)  # the standard error a fixed parameter had when free
-    kept = np.zeros(n_par)  # 1: holding it at its prior cost the fit (kept free)
+    kept = np.zeros(n_par)  # 1: holding it at its prior cost the fit (kept free; fix-if-free)
     # the point before the hold under test: (index, theta, local, loss, converged)
     undo: tuple | None = None
     history: list[float] = []
@@ -492,12 +496,14 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
         se_theta = np.where(free > 0, se_theta, se_fixed)
         worst = [i for i in np.argsort(-se_theta) if free[i] > 0 and not kept[i] > 0
                  and not se_theta[i] < identifiability_threshold]
-        if (unidentifiable != "fix" or not worst or status == "diverged"
+        if (unidentifiable == "report" or not worst or status == "diverged"
                 or np.sum(free) <= 1):
             break
         i = int(worst[0])  # hold the worst-determined parameter at its prior; fit again
-        undo = (i, theta, local, float(_loss_program(model)(theta, local, problem.arrays)),
-                status == "converged")
+        if undo_costly:  # the point to go back to if the hold costs the fit
+            undo = (i, theta, local,
+                    float(_loss_program(model)(theta, local, problem.arrays)),
+                    status == "converged")
         free[i], se_fixed[i] = 0.0, se_theta[i]
         theta = theta.at[i].set(prior[i])
         phase_start = done
