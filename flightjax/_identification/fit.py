@@ -476,7 +476,7 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
         state = None
         theta, local, history, done = out["theta"], out["local"], out["history"], out["done"]
         status, message, info = out["status"], out["message"], out["info"]
-        if undo is not None:  # was the last hold free? (the module docstring's rule)
+        if undo is not None:  # was the last hold free? (fix-if-free: see the docstring)
             i_u, theta_u, local_u, loss_u, converged_u = undo
             undo = None
             loss_now = float(_loss_program(model)(theta, local, problem.arrays))
