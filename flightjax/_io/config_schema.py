@@ -438,15 +438,10 @@ def _value(kind: str, x, path: str, problems: list[str]):
             problems.append(f"{path}: must be finite, got {x!r}")
             return None
         return float(x)
-    if kind == "floats":
-        if not isinstance(x, list) or not x:
-            return bad("a non-empty list of numbers")
-        out = [_value("float", v, f"{path}[{i}]", problems) for i, v in enumerate(x)]
-        return None if any(v is None for v in out) else out
     n = {"vec3": 3, "floats2": 2, "floats4": 4}.get(kind)
-    if n is not None:
-        if not isinstance(x, list) or len(x) != n:
-            return bad(f"a list of {n} numbers")
+    if n is not None or kind == "floats":  # a fixed length, or any but none
+        if not isinstance(x, list) or (len(x) != n if n else not x):
+            return bad(f"a list of {n} numbers" if n else "a non-empty list of numbers")
         out = [_value("float", v, f"{path}[{i}]", problems) for i, v in enumerate(x)]
         return None if any(v is None for v in out) else out
     if kind == "route":
