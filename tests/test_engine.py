@@ -401,3 +401,52 @@ def test_the_throttle_law_check_grads(thr):
 def test_bad_throttle_slopes_name_the_field(slopes, message):
     with pytest.raises(InputError, match=message):
         YasimPistonEngine(200 * HP, 2700 * RPM, throttle_slopes=slopes, name="prop.engine")
+
+
+# --------------------------------------------------------------------------------------
+# The fitted friction of YASim's piston engine (docs/model.md, equation 4.28): a flightjax
+# extension.
+
+
+def test_the_fitted_friction_is_a_viscous_torque_on_yasims_engine():
+    """``tau_e - f omega_e`` at every speed, running or not, with the charge's lag too;
+    nothing at rest; the default 0 is YASim's engine bit for bit."""
+    air = _air(1000.0)
+    f = 0.35
+    plain = YASIM_PISTONS["plain"]()
+    rubbing = YasimPistonEngine(200 * HP, 2700 * RPM, friction=f)
+    assert float(YasimPistonEngine(200 * HP, 2700 * RPM).friction) == 0.0
+    for thr, mag, w in ((0.6, 3.0, 250.0), (1.0, 3.0, 300.0), (0.0, 0.0, 120.0),
+                        (0.5, 3.0, 5.0)):  # running, above rated, off, below 60 rpm
+        c = EngineControls(thr, 1.0, magnetos=mag)
+        for charge in (None, 1.1):
+            np.testing.assert_allclose(shaft_torque(rubbing, c, w, air, charge=charge),
+                                       shaft_torque(plain, c, w, air, charge=charge) - f * w,
+                                       rtol=1e-14, atol=1e-12)
+    assert float(shaft_torque(rubbing, EngineControls(1.0, 1.0), 0.0, air)) == 0.0
+
+
+@pytest.mark.parametrize("w", [0.0, 250.0])  # at rest (the friction's zero) and running
+def test_the_fitted_friction_check_grads(w):
+    air = _air(500.0)
+
+    def f(friction, omega, thr):
+        e = YasimPistonEngine(180 * HP, 2700 * RPM, friction=friction)
+        return shaft_torque(e, EngineControls(thr, 1.0), omega, air)
+
+    args = tuple(jnp.asarray(x) for x in (0.2, w, 0.7))
+    if w > 0:
+        check_grads(f, args, order=1, modes=("fwd", "rev"), eps=1e-6)
+        np.testing.assert_allclose(jax.grad(f)(*args), -w, rtol=1e-14)
+    for g in jax.grad(f, argnums=(0, 1, 2))(*args) + jax.jacfwd(f, argnums=(0, 1, 2))(*args):
+        assert np.all(np.isfinite(g))
+
+
+@pytest.mark.parametrize("friction, message", [
+    (-0.1, r"prop\.engine\.friction: must be >= 0, got -0\.1"),
+    (float("nan"), r"prop\.engine\.friction: must be finite, got nan"),
+    ([0.1, 0.2], r"prop\.engine\.friction"),
+])
+def test_bad_friction_names_the_field(friction, message):
+    with pytest.raises(InputError, match=message):
+        YasimPistonEngine(200 * HP, 2700 * RPM, friction=friction, name="prop.engine")

@@ -66,7 +66,7 @@ _ENGINES = {
     "PistonEngine": _ENGINE,
     "YasimPistonEngine": {"power": "log", "omega_rated": "log", "min_throttle": "offset",
                           "turbo_mul": "log", "wastegate_mp": "log", "rho_rated": "log",
-                          "throttle_slopes": "log"},
+                          "throttle_slopes": "log", "friction": "offset"},
     "YasimTurbineEngine": {"power": "log", "omega_rated": "log", "density_rated": "log",
                            "flat_rating": "log", "n2_low_idle": "offset",
                            "n2_high_idle": "offset", "n2_max": "offset"},

@@ -386,7 +386,8 @@ def _engine(i: int, p: dict):
                                    turbo_mul=e.get("turbo_mul"),
                                    wastegate_mp=e.get("wastegate_mp"),
                                    turbo_lag=e["turbo_lag"], supercharger=e["supercharger"],
-                                   throttle_slopes=e["throttle_slopes"], name=name)
+                                   throttle_slopes=e["throttle_slopes"],
+                                   friction=e["friction"], name=name)
         if "rho_rated" in e:  # the file's value exactly (save_aircraft writes it)
             engine = eqx.tree_at(lambda x: x.rho_rated, engine,
                                  jnp.asarray(e["rho_rated"], engine.rho_rated.dtype))
@@ -656,8 +657,9 @@ def format_aircraft(aircraft, name: str = "aircraft", cruise_speed: float | None
                 value = _leaf(getattr(e, f.name))
                 if f.name == "supercharger":
                     value = bool(value)
-                if f.name == "throttle_slopes" and value == [1.0]:
-                    continue  # YASim's law, the default: files stay as YASim's numbers
+                if isinstance(e, YasimPistonEngine) and (
+                        (f.name, value) in (("throttle_slopes", [1.0]), ("friction", 0.0))):
+                    continue  # YASim's engine, the defaults: files stay as YASim's numbers
                 lines.append(f"{f.name} = {_toml_value(value)}")
     for k in range(aircraft.n_jets):
         j = jax.tree.map(lambda x, k=k: x[k], host.jets)

@@ -318,6 +318,8 @@ SCHEMA: dict[str, list[Field]] = {
         F("throttle_slopes", "floats", [1.0], "", "Relative slopes of the throttle law over "
           "equal throttle intervals, 1 to 16 (a flightjax extension, equation 4.27; [1]: "
           "YASim's straight line).", "positive"),
+        F("friction", "float", 0.0, "N m s/rad", "Viscous friction torque friction * omega "
+          "(a flightjax extension, equation 4.28; 0: YASim's engine).", "nonnegative"),
     ],
     "propeller.yasim_turbine": [
         F("power", "float", REQUIRED, "W", "Rated power (eng-power).", "positive"),

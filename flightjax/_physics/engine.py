@@ -222,6 +222,9 @@ class YasimPistonEngine(eqx.Module):
       throttle intervals (:func:`yasim_throttle_law`; a flightjax extension, not in
       YASim's files). The default ``(1,)`` is YASim's straight line; a stacked aircraft's
       engines share one K.
+    - `friction`: () N m s/rad, >= 0, a viscous friction torque ``friction * omega_e``
+      (equation 4.28; a flightjax extension, not in YASim's files; the default 0 is
+      YASim's engine).
     """
 
     power: jax.Array
@@ -233,10 +236,11 @@ class YasimPistonEngine(eqx.Module):
     supercharger: jax.Array
     turbo_lag: jax.Array
     throttle_slopes: jax.Array
+    friction: jax.Array
 
     def __init__(self, power, omega_rated, *, min_throttle=0.1, turbo_mul=None,
                  wastegate_mp=None, turbo_lag=2.0, supercharger=False, throttle_slopes=(1.0,),
-                 name: str = "engine"):
+                 friction=0.0, name: str = "engine"):
         """Build and validate from YASim's attributes in SI units (W, rad/s, Pa, s).
 
         `turbo_mul` None is YASim's engine without ``turbo-mul``: no boost, the wastegate
@@ -245,7 +249,8 @@ class YasimPistonEngine(eqx.Module):
         ``P* = min(P0 turbo_mul, wastegate_mp)`` compressed adiabatically from
         ``(P0, T0) = (101325 Pa, 288.11 K)``. `throttle_slopes`: 1 to
         :data:`MAX_THROTTLE_SLOPES` positive numbers (the default: YASim's linear law).
-        Traceable (jnp) in every number.
+        `friction`: N m s/rad, >= 0 (the default 0: YASim's engine). Traceable (jnp) in
+        every number.
         """
         slopes = v.as_array(f"{name}.throttle_slopes", throttle_slopes)
         if slopes.ndim != 1 or not 1 <= slopes.shape[0] <= MAX_THROTTLE_SLOPES:
@@ -254,8 +259,9 @@ class YasimPistonEngine(eqx.Module):
         v.require_positive(f"{name}.throttle_slopes", slopes)
         f = _scalars(name, [("power", power), ("omega_rated", omega_rated),
                             ("min_throttle", min_throttle), ("turbo_lag", turbo_lag),
-                            ("supercharger", float(bool(supercharger)))],
-                     positive=("power", "omega_rated", "turbo_lag"))
+                            ("supercharger", float(bool(supercharger))),
+                            ("friction", friction)],
+                     positive=("power", "omega_rated", "turbo_lag"), nonnegative=("friction",))
         v.require_below(f"{name}.min_throttle", f["min_throttle"], 1.0)
         if turbo_mul is None:
             turbo = v.as_array(f"{name}.turbo_mul", 1.0, ())
@@ -275,6 +281,7 @@ class YasimPistonEngine(eqx.Module):
         self.supercharger = f["supercharger"]
         self.turbo_mul, self.wastegate_mp, self.rho_rated = turbo, gate, rho_r
         self.throttle_slopes = slopes
+        self.friction = f["friction"]
 
     @staticmethod
     def stack(engines) -> YasimPistonEngine:
@@ -418,7 +425,7 @@ def yasim_charge_target(engine: YasimPistonEngine, controls: EngineControls, ome
 def yasim_piston_torque(engine: YasimPistonEngine, controls: EngineControls, omega_e,
                         air: Air, charge=None):
     """YASim's piston-engine shaft torque (N m) at engine speed `omega_e` (rad/s).
-    (docs/model.md, equations 4.16-4.17)
+    (docs/model.md, equations 4.16-4.17, and the fitted friction of 4.28)
 
     **Arguments:** `engine`; `controls` (:class:`EngineControls`; throttle clipped to
     [0, 1], mixture to [0, 1]); `omega_e` rad/s; `air` (:class:`Air`: the ambient pressure
@@ -461,7 +468,8 @@ def yasim_piston_torque(engine: YasimPistonEngine, controls: EngineControls, ome
     tau = unit * burned  # 0 unless running (above 60 rpm)
     tau = where((controls.starter != 0) & ~running, tau + 0.15 * unit, tau)
     friction = 0.08 * unit * jnp.minimum(1.0, 2.0 - 2.0 * x)
-    return where((w > 0) & (x < 1.0), tau - friction, tau)
+    tau = where((w > 0) & (x < 1.0), tau - friction, tau)
+    return tau - engine.friction * w  # the fitted viscous friction (4.28; 0 in YASim)
 
 
 def yasim_throttle_law(throttle_slopes, throttle):

@@ -1,8 +1,8 @@
-"""The fitted throttle law of YASim's piston engine (docs/model.md, equation 4.27, a
-flightjax extension): it enters the kernel as the throttle would (one aircraft and a
-batch), it is fitted from YASim's line as log-scaled slopes, and the config reads, writes
-and checks it. The law itself (values, monotonicity, derivatives, bad input) is in
-tests/test_engine.py."""
+"""The fitted extensions of YASim's piston engine (docs/model.md, equations 4.27 and 4.28,
+flightjax's own): the throttle law enters the kernel as the throttle would (one aircraft
+and a batch), it is fitted from YASim's line as log-scaled slopes, the friction from 0 as
+an offset, and the config reads, writes and checks both. The laws themselves (values,
+monotonicity, derivatives, bad input) are in tests/test_engine.py."""
 
 import pathlib
 
@@ -139,3 +139,37 @@ def test_config_keys_round_trip_and_errors(c172):
                      (str([1.0] * 17), r"throttle_slopes: expected 1 to 16 numbers")):
         with pytest.raises(fj.ConfigError, match=msg):
             fj.parse_aircraft(_text(f"throttle_slopes = {bad}\n"))
+
+
+def test_the_friction_is_fitted_from_zero_and_round_trips(c172):
+    """`prop.engine.friction` is an offset from 0 kept >= 0 (YASim's engine unchanged); its
+    derivative of the propeller's acceleration is -omega / I in both modes (the torque is
+    linear in it); the config writes it only when it is not 0 and names a bad value."""
+    ac, r = c172
+    sp = fj.ParameterSpace(ac, ["prop.engine.friction"])
+    assert sp.transforms == ["offset"] and list(sp.nominal_values) == [0.0]
+    assert_identical_trees(sp.apply(jnp.zeros(1)), ac)
+
+    def omega_rate(theta):
+        a = sp.apply(theta)
+        return fj.state_derivative(a, a.mass_properties(), r.state, r.controls,
+                                   jnp.zeros(3)).prop_omega[0]
+
+    theta = jnp.asarray([0.05])
+    fwd, rev = jax.jacfwd(omega_rate)(theta), jax.jacrev(omega_rate)(theta)
+    np.testing.assert_allclose(fwd, rev, rtol=1e-12)
+    inertia = float(ac.propellers.inertia[0])
+    omega = float(r.state.prop_omega[0])
+    # the propeller's acceleration is the net torque over the rotor's inertia: -omega / I
+    # (the engine's speed is the propeller's here: no gear ratio in the config)
+    np.testing.assert_allclose(fwd, [-omega / inertia], rtol=1e-10)
+    rubbing = sp.apply(theta)
+    text = fj.format_aircraft(rubbing)
+    assert "friction = 0.05" in text
+    assert_identical_trees(fj.parse_aircraft(text).aircraft, rubbing)
+    assert "friction" not in fj.format_aircraft(ac).split("[propeller.yasim_piston]")[1]
+    for bad, msg in (("-0.5", r"friction: must be >= 0, got -0\.5"),
+                     ("nan", r"friction: must be finite, got nan"),
+                     ('"x"', r"friction: expected a number")):
+        with pytest.raises(fj.ConfigError, match=msg):
+            fj.parse_aircraft(_text(f"friction = {bad}\n"))
