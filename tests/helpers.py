@@ -1,13 +1,28 @@
-"""Shared test helpers: tolerances by dtype, and small reference bodies."""
+"""Shared test helpers: tolerances by dtype, small reference bodies, and `check_grads` of a
+compiled function."""
 
 import jax
 import jax.numpy as jnp
+import jax.test_util
 import numpy as np
 
 import flightjax as fj
 
 #: Relative tolerances for comparisons against closed forms, by dtype.
 RTOL = {jnp.float32: 1e-5, jnp.float64: 1e-12}
+
+
+def check_grads_compiled(f, args, **kwargs):
+    """:func:`jax.test_util.check_grads` of ``jax.jit(f)``: the same derivatives (a JVP or VJP
+    of a compiled function is the compiled JVP or VJP of the function), checked against
+    the same finite differences, but each evaluation runs one compiled program instead of
+    the function's operations dispatched one by one. For a whole kernel (the state
+    derivative, the mass properties, a propulsion kernel): in float64 the control
+    slipstream's check took 28 s eagerly and 8 s compiled; for a small function (a
+    rotation, one engine's torque) compiling its derivative programs costs more than
+    dispatching them, and the tests call check_grads itself. `args` are arrays or
+    numbers, as for check_grads."""
+    jax.test_util.check_grads(jax.jit(f), args, **kwargs)
 
 
 def principal_body(moments=(1.0, 2.0, 3.0)):

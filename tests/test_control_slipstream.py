@@ -12,7 +12,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from jax.test_util import check_grads
 
 import flightjax as fj
 import flightjax.yasim as fy
@@ -25,7 +24,7 @@ from flightjax._physics.controls import SURFACE_CHANNELS
 from flightjax._physics.propeller import slipstream_speed
 from flightjax._physics.surface import with_control_slipstream_term, with_slipstream_term
 
-from .helpers import assert_identical_trees
+from .helpers import assert_identical_trees, check_grads_compiled
 from .test_parallel import _assert_close
 from .test_slipstream import (
     SINGULAR_POINTS,
@@ -170,9 +169,22 @@ def test_check_grads_in_both_modes(c172):
 
     k = jnp.asarray(np.linspace(0.3, 0.9, len(tail)))
     args = (k, jnp.asarray(1.1), base.v_w, base.prop_omega)
-    check_grads(f, args, order=1, modes=("fwd", "rev"), atol=1e-6, rtol=1e-6, eps=1e-5)
-    g = jax.jacrev(f)(*args)
+    check_grads_compiled(f, args, order=1, modes=("fwd", "rev"), atol=1e-6, rtol=1e-6, eps=1e-5)
+    g = jax.jit(jax.jacrev(f))(*args)
     assert np.all(np.isfinite(g)) and np.max(np.abs(g)) > 1e-3
+
+
+@jax.jit
+def _singular_point_derivatives(ac, k, s, c):
+    """Reverse-mode derivatives with respect to the coefficients and the state, forward
+    mode with respect to the coefficients, of the derivative's summed rates (one compiled
+    program for every case)."""
+    def scalar(k, s):
+        a = eqx.tree_at(lambda a: a.surfaces.control_slipstream, ac, k)
+        d = _deriv(a, s, c)
+        return jnp.sum(d.v_w) + jnp.sum(d.omega_b) + jnp.sum(d.prop_omega)
+
+    return (*jax.grad(scalar, argnums=(0, 1))(k, s), jax.jacfwd(scalar)(k, s))
 
 
 @pytest.mark.parametrize("case", list(SINGULAR_POINTS))
@@ -185,15 +197,7 @@ def test_finite_gradients_at_the_singular_points(c172, case):
     v, prop, throttle = SINGULAR_POINTS[case]
     s = _flight_state(ac, v, (0.0, 0.0, 0.0), prop)
     c = fj.Controls(throttle=throttle, elevator=0.3, rudder=-0.2)
-
-    def scalar(k, s):
-        a = eqx.tree_at(lambda a: a.surfaces.control_slipstream, ac, k)
-        d = _deriv(a, s, c)
-        return jnp.sum(d.v_w) + jnp.sum(d.omega_b) + jnp.sum(d.prop_omega)
-
-    k = ac.surfaces.control_slipstream
-    g_k, g_s = jax.grad(scalar, argnums=(0, 1))(k, s)
-    f_k = jax.jacfwd(scalar)(k, s)
+    g_k, g_s, f_k = _singular_point_derivatives(ac, ac.surfaces.control_slipstream, s, c)
     for x in [g_k, f_k, *jax.tree.leaves(g_s)]:
         assert np.all(np.isfinite(np.asarray(x))), case
 

@@ -6,12 +6,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from jax.test_util import check_grads
 
 import flightjax as fj
 from flightjax._rollout.integrator import rk4_step_looped
 
-from .helpers import principal_body
+from .helpers import check_grads_compiled, principal_body
 
 
 @pytest.mark.parametrize("step", [fj.rk4_step, rk4_step_looped,
@@ -61,7 +60,7 @@ def test_looped_stages_equal_the_unrolled_step_and_their_gradients():
         for g in (jax.grad(loss)(y), jax.jacfwd(loss)(y)):
             for k in y:
                 np.testing.assert_allclose(g[k], g_ref[k], rtol=1e-13, atol=1e-15)
-        check_grads(loss, (y,), order=1, modes=("fwd", "rev"))
+        check_grads_compiled(loss, (y,), order=1, modes=("fwd", "rev"))
 
 
 def test_simulate_global_error_order_symmetric_top():

@@ -3,9 +3,10 @@ import pathlib
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from jax.test_util import check_grads
 
 import flightjax as fj
+
+from .helpers import check_grads_compiled
 
 
 def test_cube_of_eight_masses():
@@ -59,7 +60,7 @@ def test_check_grads():
         mp = fj.mass_properties(m, p)
         return mp.mass, mp.cg_b, mp.inertia_b, mp.inertia_inv_b
 
-    check_grads(f, (m, p), order=2, modes=("fwd", "rev"))
+    check_grads_compiled(f, (m, p), order=2, modes=("fwd", "rev"))
 
 
 @pytest.mark.parametrize("masses,positions,match", [
@@ -114,7 +115,7 @@ def test_with_mass_properties_is_differentiable():
         i = 0.5 * (i + i.T)
         return ac.with_mass_properties(m, i).mass_properties().inertia_inv_b[0, 0] * m
 
-    check_grads(f, (jnp.asarray(850.0), inertia), order=1, modes=("fwd", "rev"))
+    check_grads_compiled(f, (jnp.asarray(850.0), inertia), order=1, modes=("fwd", "rev"))
 
 
 @pytest.mark.parametrize("mass,inertia,match", [

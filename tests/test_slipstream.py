@@ -12,7 +12,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from jax.test_util import check_grads
 
 import flightjax as fj
 from flightjax import manoeuvres as mn
@@ -24,7 +23,7 @@ from flightjax._physics.engine import stack_engines
 from flightjax._physics.propeller import slipstream_speed
 from flightjax._physics.surface import with_slipstream_term
 
-from .helpers import assert_identical_trees
+from .helpers import assert_identical_trees, check_grads_compiled
 from .test_parallel import _assert_close
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -161,9 +160,9 @@ def test_check_grads_through_the_slipstream_in_both_modes(c172):
         return jnp.concatenate([d.v_w, d.omega_b, d.prop_omega])
 
     k = jnp.asarray(np.linspace(0.3, 0.9, 8))
-    check_grads(f, (k, base.v_w, base.prop_omega), order=1, modes=("fwd", "rev"),
+    check_grads_compiled(f, (k, base.v_w, base.prop_omega), order=1, modes=("fwd", "rev"),
                 atol=1e-6, rtol=1e-6, eps=1e-5)
-    g = jax.jacrev(lambda k: f(k, base.v_w, base.prop_omega))(k)
+    g = jax.jit(jax.jacrev(lambda k: f(k, base.v_w, base.prop_omega)))(k)
     assert np.all(np.isfinite(g)) and np.max(np.abs(g)) > 1e-3
 
 
@@ -185,6 +184,19 @@ SINGULAR_POINTS = {"at rest, stopped": ((0.0, 0.0, 0.0), 0.0, 0.0),
                    "tail first": ((-20.0, 0.0, 0.0), 200.0, 0.5)}
 
 
+@jax.jit
+def _singular_point_derivatives(ac, k, s, c):
+    """Reverse-mode derivatives with respect to the slipstream coefficients and the state,
+    forward mode with respect to the coefficients, of the derivative's summed rates (one
+    compiled program for every case)."""
+    def scalar(k, s):
+        a = eqx.tree_at(lambda a: a.surfaces.slipstream, ac, k)
+        d = _deriv(a, s, c)
+        return jnp.sum(d.v_w) + jnp.sum(d.omega_b) + jnp.sum(d.prop_omega)
+
+    return (*jax.grad(scalar, argnums=(0, 1))(k, s), jax.jacfwd(scalar)(k, s))
+
+
 @pytest.mark.parametrize("case", list(SINGULAR_POINTS))
 def test_the_derivative_has_finite_gradients_at_the_singular_points(c172, case):
     """Zero thrust at zero airspeed, a static run-up (V = 0), a windmilling propeller
@@ -193,16 +205,8 @@ def test_the_derivative_has_finite_gradients_at_the_singular_points(c172, case):
     ac = _washed(c172)
     v, prop, throttle = SINGULAR_POINTS[case]
     s = _flight_state(ac, v, (0.0, 0.0, 0.0), prop)
-    c = fj.Controls(throttle=throttle)
-
-    def scalar(k, s):
-        a = eqx.tree_at(lambda a: a.surfaces.slipstream, ac, k)
-        d = _deriv(a, s, c)
-        return jnp.sum(d.v_w) + jnp.sum(d.omega_b) + jnp.sum(d.prop_omega)
-
-    k = ac.surfaces.slipstream
-    g_k, g_s = jax.grad(scalar, argnums=(0, 1))(k, s)
-    f_k = jax.jacfwd(scalar)(k, s)
+    g_k, g_s, f_k = _singular_point_derivatives(ac, ac.surfaces.slipstream, s,
+                                                fj.Controls(throttle=throttle))
     for x in [g_k, f_k, *jax.tree.leaves(g_s)]:
         assert np.all(np.isfinite(np.asarray(x))), case
 

@@ -57,6 +57,8 @@ from flightjax._physics.thruster import Thruster
 from flightjax._validation import InputError
 from tests.yasim_xml import FT, HP, INHG, KT, LBF, RPM, read_thrusters
 
+from .helpers import check_grads_compiled
+
 CORPUS = pathlib.Path(os.environ.get(
     "FLIGHTJAX_YASIM_CORPUS", pathlib.Path(__file__).resolve().parents[2] / "shared" / "yasim"))
 HAVE_CORPUS = (CORPUS / "out").is_dir() and (CORPUS / "aircraft").is_dir()
@@ -168,7 +170,8 @@ def test_jet_check_grads():
 
     args = tuple(jnp.asarray(x) for x in (6000.0, 9000.0, 0.7, 0.4, 150.0, 0.9, 70000.0,
                                           262.0, 70.0, 80.0, 0.05))
-    check_grads(f, args, order=1, modes=("fwd", "rev"), eps=1e-5, atol=1e-5, rtol=1e-5)
+    check_grads_compiled(f, args, order=1, modes=("fwd", "rev"), eps=1e-5, atol=1e-5,
+                         rtol=1e-5)
 
 
 def test_jet_vectoring_rotates_about_body_y():
@@ -297,7 +300,8 @@ def test_stabilize_solves_the_balance(case):
 
     args = tuple(jnp.asarray(x, float) for x in (prop.J0, getattr(engine, "power", 1.0), thr,
                                                  v, air.density))
-    check_grads(thrust, args, order=1, modes=("fwd", "rev"), eps=1e-6, atol=1e-4, rtol=1e-4)
+    check_grads_compiled(thrust, args, order=1, modes=("fwd", "rev"), eps=1e-6, atol=1e-4,
+                         rtol=1e-4)
 
 
 def test_stabilize_readings_and_a_dead_engine():
@@ -532,7 +536,7 @@ def test_the_kernels_check_grads_in_both_modes():
     args = tuple(jnp.asarray(x, float) for x in
                  ([-60.0, 2.0, 3.0], [180.0, 150.0], 0.7, 0.9, 70000.0, 260.0, 300 * HP,
                   1500 * LBF))
-    check_grads(f, args, order=1, modes=("fwd", "rev"), eps=1e-4, atol=1e-4, rtol=1e-4)
+    check_grads_compiled(f, args, order=1, modes=("fwd", "rev"), eps=1e-4, atol=1e-4, rtol=1e-4)
 
 
 def test_finite_gradients_at_the_singular_points():
