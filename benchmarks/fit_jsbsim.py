@@ -450,6 +450,10 @@ def main() -> int:
     ap.add_argument("--extra", action="append", default=[], metavar="PATTERN=LO:HI[@G]",
                     help="also fit PATTERN, bounded to [LO, HI], with parameter group G "
                     f"(1..{len(GROUPS)}; default 1); repeatable")
+    ap.add_argument("--bounds", action="append", default=[], metavar="PATTERN=LO:HI",
+                    help="bound a fitted pattern to [LO, HI] instead of its default bounds "
+                    "(e.g. prop.engine.power=107e3:131e3, the rated power to 10 %%); "
+                    "repeatable")
     ap.add_argument("--hold", action="append", default=[], metavar="PATTERN",
                     help="leave a pattern of the groups out of the fits: the config's value "
                     "stays (e.g. prop.engine.power_sl, the engine's rated power)")
@@ -536,6 +540,18 @@ def main() -> int:
         except ValueError:
             ap.error(f"--extra: expected PATTERN=LO:HI[@G] with G in 1..{len(GROUPS)}, "
                      f"got {e!r}")
+    override = {}
+    for e in args.bounds:
+        try:
+            pattern, bounds = e.split("=")
+            lo, hi = (float(b) for b in bounds.split(":"))
+            if not lo < hi:
+                raise ValueError
+        except ValueError:
+            ap.error(f"--bounds: expected PATTERN=LO:HI with LO < HI, got {e!r}")
+        if pattern in extra:
+            ap.error(f"--bounds: {pattern!r} is an --extra pattern: give its bounds there")
+        override[pattern] = (lo, hi)  # a pattern already in a group (checked below)
     weights = dict(WEIGHTS)
     for e in args.weight:
         try:
@@ -563,6 +579,7 @@ def main() -> int:
                                      ("fix-if-free", args.unidentifiable == "fix-if-free"))
                if on]
     variant += [f"{p}={lo:g}:{hi:g}@{extra_group[p] + 1}" for p, (lo, hi) in extra.items()]
+    variant += [f"bounds-{p}={lo:g}:{hi:g}" for p, (lo, hi) in override.items()]
     variant += [f"train-at-{e}" for e in args.train_at]
     variant += [f"weight-{k}={v:g}" for k, v in weights.items() if WEIGHTS.get(k) != v]
     official = not args.quick and segment == SEGMENT and not variant
@@ -594,6 +611,10 @@ def main() -> int:
         groups.insert(1, ("the engine's throttle law (equation 4.27)",
                           [f"prop.engine.throttle_slopes[{k}]"
                            for k in range(1, args.throttle_slopes)]))
+    for p in override:
+        if not any(p in pats for _, pats in groups):
+            ap.error(f"--bounds: {p!r} is not in the fitted groups")
+    extra = {**extra, **override}
     t0 = time.perf_counter()
     train = record(TRAIN, TRAIN_SECONDS, args.thrust_from_jsbsim)
     held = record(HELD_OUT, SECONDS, args.thrust_from_jsbsim)
