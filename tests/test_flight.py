@@ -68,6 +68,26 @@ def test_linearisation_matches_known_derivatives(trimmed):
     assert lin.A[i["h"], i["w"]] == pytest.approx(-np.cos(theta), rel=1e-9)
 
 
+def test_linearize_compiles_once_per_aircraft_structure(trimmed):
+    """A new point, new coefficients and a wind reuse the compiled Jacobians (a sweep of
+    trims does not recompile); another choice of variables is another program. The
+    Jacobians follow the values: a heavier drag changes the speed's damping."""
+    from flightjax._analysis.linearize import _jacobians
+
+    name, cfg, r = trimmed
+    ac = cfg.aircraft
+    first = fj.linearize(ac, r.state, r.controls)
+    n = eqx.debug.get_num_traces(_jacobians)
+    draggy = eqx.tree_at(lambda a: a.surfaces.c0, ac, ac.surfaces.c0 * 1.5)
+    moved = eqx.tree_at(lambda s: s.v_w, r.state, r.state.v_w * 1.1)
+    other = fj.linearize(draggy, moved, r.controls, wind_w=[1.0, 2.0, 0.0])
+    assert eqx.debug.get_num_traces(_jacobians) == n
+    i = first.states.index("u")
+    assert other.A[i, i] < first.A[i, i] < 0
+    fj.linearize(ac, r.state, r.controls, states=("u", "w", "q", "theta"))
+    assert eqx.debug.get_num_traces(_jacobians) == n + 1
+
+
 def test_sixty_seconds_without_diverging(trimmed):
     name, cfg, r = trimmed
     traj = fj.simulate(cfg.aircraft, r.state, 0.01, 6000, controls=r.controls)

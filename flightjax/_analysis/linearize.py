@@ -13,6 +13,8 @@ ones (v, p, r, phi), with periods and damping ratios.
 
 from __future__ import annotations
 
+import functools
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -132,6 +134,42 @@ def _from_vars(d: dict, ref: State) -> State:
                  prop_omega=d["prop_omega"], prop_pitch=ref.prop_pitch)
 
 
+@functools.partial(jax.jit, static_argnums=(4, 5, 6))
+@eqx.debug.assert_max_traces(max_traces=None)  # counts traces: eqx.debug.get_num_traces
+def _jacobians(aircraft, state, controls, wind, states, inputs, n_p):
+    """``(A, B)``: forward-mode Jacobians of the chosen variables' rates with respect to
+    the variables and the inputs at the point; one compiled program per aircraft
+    structure and choice of variables (the aircraft, the point and the wind are
+    arguments, so a sweep over trims or coefficients does not recompile)."""
+    mp = aircraft.mass_properties()
+    base = _to_vars(state)
+
+    def pack(d):
+        x = [d[s] for s in states]
+        return jnp.concatenate([jnp.stack(x), d["prop_omega"][:n_p]])
+
+    def unpack(x):
+        d = dict(base)
+        for i, s in enumerate(states):
+            d[s] = x[i]
+        if n_p:
+            d["prop_omega"] = base["prop_omega"].at[:n_p].set(x[len(states):])
+        return d
+
+    def f(x, u):
+        c = controls
+        c = Controls(**{**{k: getattr(c, k) for k in c.__dataclass_fields__},
+                        **{name: u[i] for i, name in enumerate(inputs)}})
+        s = _from_vars(unpack(x), state)
+        ds = state_derivative(aircraft, mp, s, c, wind)
+        _, dvars = jax.jvp(lambda s: pack(_to_vars(s)), (s,), (ds,))
+        return dvars
+
+    x0 = pack(base)
+    u0 = jnp.stack([jnp.asarray(getattr(controls, name), x0.dtype) for name in inputs])
+    return jax.jacfwd(f, argnums=(0, 1))(x0, u0)
+
+
 def linearize(aircraft: Aircraft, state: State, controls: Controls,
               states=DEFAULT_STATES, inputs=("throttle", "elevator", "aileron", "rudder"),
               include_propellers: bool = True, wind_w=None) -> Linearization:
@@ -159,34 +197,8 @@ def linearize(aircraft: Aircraft, state: State, controls: Controls,
     states = tuple(states)
     inputs = tuple(inputs)
     n_p = aircraft.n_propellers if include_propellers else 0
-    mp = aircraft.mass_properties()
     wind = jnp.zeros(3) if wind_w is None else jnp.asarray(wind_w)
-    base = _to_vars(state)
-
-    def pack(d):
-        x = [d[s] for s in states]
-        return jnp.concatenate([jnp.stack(x), d["prop_omega"][:n_p]])
-
-    def unpack(x):
-        d = dict(base)
-        for i, s in enumerate(states):
-            d[s] = x[i]
-        if n_p:
-            d["prop_omega"] = base["prop_omega"].at[:n_p].set(x[len(states):])
-        return d
-
-    def f(x, u):
-        c = controls
-        c = Controls(**{**{k: getattr(c, k) for k in c.__dataclass_fields__},
-                        **{name: u[i] for i, name in enumerate(inputs)}})
-        s = _from_vars(unpack(x), state)
-        ds = state_derivative(aircraft, mp, s, c, wind)
-        _, dvars = jax.jvp(lambda s: pack(_to_vars(s)), (s,), (ds,))
-        return dvars
-
-    x0 = pack(base)
-    u0 = jnp.stack([jnp.asarray(getattr(controls, name), x0.dtype) for name in inputs])
-    A, B = jax.jit(jax.jacfwd(f, argnums=(0, 1)))(x0, u0)
+    A, B = _jacobians(aircraft, state, controls, wind, states, inputs, n_p)
     names = states + tuple(f"prop_omega[{i}]" for i in range(n_p))
     return Linearization(np.asarray(A), np.asarray(B), names, inputs)
 
