@@ -28,6 +28,21 @@ SENSOR_NOISE = {"p_w": 0.5, "v_w": 0.05, "q_wb": 0.001, "omega_b": 0.002,
                 "prop_omega": 0.5, "accel_b": 0.02}
 
 
+@jax.jit
+def _specific_forces(aircraft: Aircraft, traj: State, ctrl: Controls) -> jax.Array:
+    """``(n, 3)`` m/s^2: the body-axis specific force (what an accelerometer at the CG reads)
+    along a trajectory ``(n,)`` with its controls ``(n,)``; one compiled program per
+    aircraft structure and length."""
+    mp = aircraft.mass_properties()
+
+    def specific_force(state, c):
+        d = state_derivative(aircraft, mp, state, c, jnp.zeros(3, state.v_w.dtype))
+        R = quat_to_matrix(state.q_wb)
+        return R.T @ (d.v_w - jnp.array([0.0, 0.0, G0], state.v_w.dtype))
+
+    return jax.vmap(specific_force)(traj, ctrl)
+
+
 def synthetic_flight(aircraft: Aircraft, state0: State, trim_controls: Controls,
                      manoeuvre: Manoeuvre | None, seconds: float, dt: float, *,
                      noise: dict | None = None, key=None, metadata: dict | None = None
@@ -49,16 +64,9 @@ def synthetic_flight(aircraft: Aircraft, state0: State, trim_controls: Controls,
                     prop_speed_target=trim_controls.prop_speed_target,
                     prop_feather=trim_controls.prop_feather)
     traj = simulate(aircraft, state0, dt, n, controls=ctrl)
-    mp = aircraft.mass_properties()
     ctrl_k = jax.tree.map(lambda x: jnp.concatenate([jnp.broadcast_to(x, (n,)), x[-1:]
                                                      if jnp.ndim(x) else x[None]]), ctrl)
-
-    def specific_force(state, c):
-        d = state_derivative(aircraft, mp, state, c, jnp.zeros(3, state.v_w.dtype))
-        R = quat_to_matrix(state.q_wb)
-        return R.T @ (d.v_w - jnp.array([0.0, 0.0, G0], state.v_w.dtype))
-
-    accel_b = jax.jit(jax.vmap(specific_force))(traj, ctrl_k)
+    accel_b = _specific_forces(aircraft, traj, ctrl_k)
     noise = dict(SENSOR_NOISE if noise is None else noise)
     key = jax.random.PRNGKey(0) if key is None else key
     rec = {}
