@@ -617,8 +617,8 @@ def test_fits_report_convergence_where_the_loss_and_step_stop_changing(c172):
     assert lm.status == "converged", lm.message
     assert len(lm.loss_history) - 1 <= 8, lm.loss_history
     # linear residuals: one undamped Gauss-Newton step from anywhere is the solution
-    res = lambda th: pb.residuals(th, pb.initial_locals(), pb.arrays)  # noqa: E731
-    J = jax.jacfwd(res)(theta0)
+    res = jax.jit(lambda th: pb.residuals(th, pb.initial_locals(), pb.arrays))
+    J = jax.jit(jax.jacfwd(res))(theta0)
     theta_star = theta0 - jnp.linalg.lstsq(J, res(theta0))[0]
     np.testing.assert_allclose(lm.theta, theta_star, rtol=0, atol=1e-9)
 
