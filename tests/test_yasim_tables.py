@@ -10,13 +10,13 @@ beyond (YASim computes in float32 and prints 4 decimals; the measured difference
 from __future__ import annotations
 
 import subprocess
-import sys
 import warnings
 
 import numpy as np
 import pytest
 
 import flightjax.yasim as fy
+from flightjax._cli import main
 from flightjax.yasim import _tables
 
 from .yasim_helpers import CORPUS, NAMES, needs_corpus, stored, yasim_tool
@@ -92,29 +92,33 @@ def test_g_tables_of_the_configurations_match_the_tool(name, configuration):
 
 
 @needs_corpus
-def test_the_cli_prints_the_tools_layout(tmp_path):
+def test_the_cli_prints_the_tools_layout(capsys):
     """``flightjax yasim FILE -g|-d|-m`` print the tool's layout: the same header, the same
-    row labels, numbers within the tolerances, the same summary lines' labels."""
+    row labels, numbers within the tolerances, the same summary lines' labels. (The
+    command's own main, in this process: `python -m flightjax` as a program is run by
+    tests/test_parallel.py, tests/test_resume.py and tests/test_yasim_solver.py.)"""
     name = "pa28-161__pa28-161"
     path = str(CORPUS / "aircraft" / f"{name}.xml")
     test_out = str(CORPUS / "out" / f"{name}.test.txt")
     for flag in ("-g", "-d", "-m"):
-        out = subprocess.run([sys.executable, "-m", "flightjax", "yasim", path, flag,
-                              "--solution-from", test_out], capture_output=True, text=True,
-                             timeout=600)
-        assert out.returncode == 0, out.stderr[-2000:]
+        with warnings.catch_warnings():
+            warnings.simplefilter("default", fy.YasimWarning)  # the command prints them
+            code = main(["yasim", path, flag, "--solution-from", test_out])
+        out = capsys.readouterr()
+        assert code == 0, out.err[-2000:]
+        assert "flightjax yasim: YasimWarning:" in out.err  # one line each, named
         ref = stored(name, flag[1:])
-        ours_lines, ref_lines = out.stdout.strip().splitlines(), ref.strip().splitlines()
+        ours_lines, ref_lines = out.out.strip().splitlines(), ref.strip().splitlines()
         assert len(ours_lines) == len(ref_lines), flag
         assert ours_lines[0] == ref_lines[0]
         assert [ln.split()[0] for ln in ours_lines] == [ln.split()[0] for ln in ref_lines]
         if flag == "-m":
-            a, b = tool_rows(out.stdout), tool_rows(ref)
+            a, b = tool_rows(out.out), tool_rows(ref)
             np.testing.assert_allclose(a, b, atol=1.5e-3)  # printed to 3 decimals
         elif flag == "-g":
-            assert_g_close(tool_rows(out.stdout), tool_rows(ref), "cli -g")
+            assert_g_close(tool_rows(out.out), tool_rows(ref), "cli -g")
         else:
-            assert np.abs(tool_rows(out.stdout)[:, 1] - tool_rows(ref)[:, 1]).max() <= D_TOL
+            assert np.abs(tool_rows(out.out)[:, 1] - tool_rows(ref)[:, 1]).max() <= D_TOL
 
 
 @needs_corpus
