@@ -16,6 +16,7 @@ from __future__ import annotations
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .._physics import derivative as dk
 from .._physics.control_map import CHANNELS
@@ -44,6 +45,22 @@ def _finite_lanes(tree, n_lanes: int):
     for ok in oks[1:]:
         out = out & ok
     return out
+
+
+def _pack(y: State) -> jax.Array:
+    """The state's leaves ``(k, *L)`` stacked along their first axis, ``(sum k, *L)``: a
+    recorded state is then one write per step into the trajectory, not one per field (for
+    one aircraft, 6 of a step's 66 kernels were those writes)."""
+    return jnp.concatenate(jax.tree.leaves(y), axis=0)
+
+
+def _unpack(packed: jax.Array, like: State) -> State:
+    """``(T, sum k, *L)`` back to a state whose leaves are ``(T, k, *L)`` (the fields of
+    `like`, a state in the same layout)."""
+    leaves, tree = jax.tree.flatten(like)
+    edges = np.cumsum([x.shape[0] for x in leaves])[:-1]
+    return jax.tree.unflatten(tree, [p.astype(x.dtype) for p, x in
+                                     zip(jnp.split(packed, edges, axis=1), leaves, strict=True)])
 
 
 @eqx.debug.assert_max_traces(max_traces=None)  # counts traces: eqx.debug.get_num_traces
@@ -177,7 +194,7 @@ def rollout(prep: dk.Prepared, y0: State, dt, ctrl, wind, *, n_lanes: int, n_ste
             segment = jax.checkpoint(lambda c, k: (steps(c, k, inner), None),
                                      prevent_cse=False)
             carry, _ = jax.lax.scan(segment, carry, k0 + inner * jnp.arange(save_every // inner))
-        return carry, state_of(carry)
+        return carry, _pack(state_of(carry))
 
     n_rec = n_steps // save_every
     per_group = (n_rec if checkpoint_every is None or inner is not None
@@ -188,8 +205,8 @@ def rollout(prep: dk.Prepared, y0: State, dt, ctrl, wind, *, n_lanes: int, n_ste
 
     if checkpoint_every is not None and inner is None:
         group = jax.checkpoint(group, prevent_cse=False)
-    carry, traj = jax.lax.scan(group, carry0, jnp.arange(n_rec // per_group))
-    traj = jax.tree.map(lambda a: a.reshape((n_rec,) + a.shape[2:]), traj)
+    carry, packed = jax.lax.scan(group, carry0, jnp.arange(n_rec // per_group))
+    traj = _unpack(packed.reshape((n_rec,) + packed.shape[2:]), y0)
     traj = jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), y0, traj)
     if envelope is None:
         return traj
