@@ -68,3 +68,27 @@ def test_the_jsbsim_fits_thrust_oracle_flies_the_recorded_thrust():
     arm = np.asarray(config.propellers.position_b[0]) - np.asarray(mp.cg_b)
     expected = np.cross(arm, thrust * axis) + np.array([-0.27 * thrust, 0.0, 0.0])
     np.testing.assert_allclose(torque, expected, rtol=1e-12, atol=1e-9)
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--bounds", "foo=1:2"], r"--bounds: 'foo' is not in the fitted groups"),
+    (["--bounds", "prop.J0=2:1"], r"--bounds: expected PATTERN=LO:HI with LO < HI"),
+    (["--bounds", "prop.J0"], r"--bounds: expected PATTERN=LO:HI"),
+    (["--extra", "prop.engine.friction=0:1", "--bounds", "prop.engine.friction=0:2"],
+     r"--bounds: 'prop.engine.friction' is an --extra pattern"),
+])
+def test_the_jsbsim_fits_bounds_option_names_what_is_wrong(argv, message, monkeypatch,
+                                                          capsys):
+    """benchmarks/fit_jsbsim.py --bounds: a pattern outside the groups, bounds out of order
+    or a pattern that --extra bounds already stop the script before it records a flight."""
+    import re
+
+    spec = importlib.util.spec_from_file_location("fit_jsbsim",
+                                                  ROOT / "benchmarks" / "fit_jsbsim.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    monkeypatch.setattr("sys.argv", ["fit_jsbsim.py", *argv])
+    monkeypatch.setattr(bench, "record", lambda *a: pytest.fail("recorded a flight"))
+    with pytest.raises(SystemExit):
+        bench.main()
+    assert re.search(message, capsys.readouterr().err)
