@@ -20,6 +20,9 @@ only, so older revisions run unchanged):
 - ``fit``: a second output-error fit (its programs compiled) of a 4 s 3-2-1-1 flight,
   ``["wing*.c0"]`` from 1.3 times the truth, at most 10 iterations;
 - ``single``: ``flightjax.simulate`` of one aircraft, 2000 steps;
+- ``batch``: ``flightjax.simulate_batch`` of 4096 aircraft (one shared aircraft, the trim
+  state), 240 steps, every 10th state recorded (the workload of benchmarks/run.py's batch
+  4096; one device here);
 - ``trim``: ``flightjax.trim`` at 50 m/s and 1500 m (compiled);
 - ``call``, ``status``: a 10-step call of ``flightjax.simulate`` and of
   ``flightjax.simulate_with_status`` (a call's own cost: its checks and its dispatch).
@@ -41,7 +44,7 @@ import tempfile
 from compare_revisions import CASES, _worktree
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-MEASUREMENTS = ("gradient", "fit", "single", "trim", "call", "status")
+MEASUREMENTS = ("gradient", "fit", "single", "batch", "trim", "call", "status")
 
 _WORKER = r'''
 import importlib, json, sys, time, warnings
@@ -69,6 +72,10 @@ def make(fj):
         return lambda: fj.simulate(ac, r.state, DT, 10, controls=r.controls).p_w
     if what == "status":
         return lambda: fj.simulate_with_status(ac, r.state, DT, 10, controls=r.controls)
+    if what == "batch":
+        states = jax.tree.map(lambda x: jnp.broadcast_to(x, (4096,) + jnp.shape(x)), r.state)
+        return lambda: fj.simulate_batch(ac, states, DT, 240, controls=r.controls,
+                                         save_every=10).p_w
     if what == "trim":
         return lambda: fj.trim(ac, 50.0, 1500.0).state.v_w
     raise SystemExit(f"unknown measurement {what!r}")
