@@ -50,7 +50,10 @@ def _finite_lanes(tree, n_lanes: int):
 def _pack(y: State) -> jax.Array:
     """The state's leaves ``(k, *L)`` stacked along their first axis, ``(sum k, *L)``: a
     recorded state is then one write per step into the trajectory, not one per field (for
-    one aircraft, 6 of a step's 66 kernels were those writes)."""
+    one aircraft, 6 of a step's 66 kernels were those writes: 2-3 % of its time). The
+    batch layout keeps its per-field writes: at 4096 aircraft the stacking measured
+    x0.95-1.02 in three A/Bs, nothing to gain (docs/performance.md, "Fewer kernels per
+    step")."""
     return jnp.concatenate(jax.tree.leaves(y), axis=0)
 
 
@@ -194,7 +197,8 @@ def rollout(prep: dk.Prepared, y0: State, dt, ctrl, wind, *, n_lanes: int, n_ste
             segment = jax.checkpoint(lambda c, k: (steps(c, k, inner), None),
                                      prevent_cse=False)
             carry, _ = jax.lax.scan(segment, carry, k0 + inner * jnp.arange(save_every // inner))
-        return carry, _pack(state_of(carry))
+        y = state_of(carry)
+        return carry, (y if n_lanes else _pack(y))
 
     n_rec = n_steps // save_every
     per_group = (n_rec if checkpoint_every is None or inner is not None
@@ -205,8 +209,10 @@ def rollout(prep: dk.Prepared, y0: State, dt, ctrl, wind, *, n_lanes: int, n_ste
 
     if checkpoint_every is not None and inner is None:
         group = jax.checkpoint(group, prevent_cse=False)
-    carry, packed = jax.lax.scan(group, carry0, jnp.arange(n_rec // per_group))
-    traj = _unpack(packed.reshape((n_rec,) + packed.shape[2:]), y0)
+    carry, traj = jax.lax.scan(group, carry0, jnp.arange(n_rec // per_group))
+    traj = jax.tree.map(lambda a: a.reshape((n_rec,) + a.shape[2:]), traj)
+    if not n_lanes:
+        traj = _unpack(traj, y0)
     traj = jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), y0, traj)
     if envelope is None:
         return traj
