@@ -8,12 +8,18 @@ import pytest
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
+def _script(name: str):
+    """benchmarks/NAME.py as a module (its functions; nothing runs on import)."""
+    spec = importlib.util.spec_from_file_location(f"benchmarks_{name}",
+                                                  ROOT / "benchmarks" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 @pytest.fixture(scope="module")
 def run():
-    spec = importlib.util.spec_from_file_location("benchmarks_run", ROOT / "benchmarks" / "run.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)  # defines functions only: nothing runs on import
-    return module
+    return _script("run")
 
 
 def test_a_run_keeps_the_hand_written_sections(run):
@@ -49,10 +55,7 @@ def test_the_jsbsim_fits_thrust_oracle_flies_the_recorded_thrust():
 
     import flightjax as fj
 
-    spec = importlib.util.spec_from_file_location("fit_jsbsim",
-                                                  ROOT / "benchmarks" / "fit_jsbsim.py")
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)  # defines functions only: nothing runs on import
+    bench = _script("fit_jsbsim")
     config = fj.load_aircraft(ROOT / "configs" / "c172.toml").aircraft
     ac = bench.thrust_oracle(config, 0.27)
     assert ac.propellers is None and ac.n_thrusters == 3
@@ -83,10 +86,7 @@ def test_the_jsbsim_fits_bounds_option_names_what_is_wrong(argv, message, monkey
     or a pattern that --extra bounds already stop the script before it records a flight."""
     import re
 
-    spec = importlib.util.spec_from_file_location("fit_jsbsim",
-                                                  ROOT / "benchmarks" / "fit_jsbsim.py")
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+    bench = _script("fit_jsbsim")
     monkeypatch.setattr("sys.argv", ["fit_jsbsim.py", *argv])
     monkeypatch.setattr(bench, "record", lambda *a: pytest.fail("recorded a flight"))
     with pytest.raises(SystemExit):

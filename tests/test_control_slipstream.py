@@ -31,6 +31,7 @@ from .test_slipstream import (
     TAIL_V,
     _deriv,
     _flight_state,
+    _singular_point_derivatives,
     _tail_aircraft,
     tail_force,
 )
@@ -174,19 +175,6 @@ def test_check_grads_in_both_modes(c172):
     assert np.all(np.isfinite(g)) and np.max(np.abs(g)) > 1e-3
 
 
-@jax.jit
-def _singular_point_derivatives(ac, k, s, c):
-    """Reverse-mode derivatives with respect to the coefficients and the state, forward
-    mode with respect to the coefficients, of the derivative's summed rates (one compiled
-    program for every case)."""
-    def scalar(k, s):
-        a = eqx.tree_at(lambda a: a.surfaces.control_slipstream, ac, k)
-        d = _deriv(a, s, c)
-        return jnp.sum(d.v_w) + jnp.sum(d.omega_b) + jnp.sum(d.prop_omega)
-
-    return (*jax.grad(scalar, argnums=(0, 1))(k, s), jax.jacfwd(scalar)(k, s))
-
-
 @pytest.mark.parametrize("case", list(SINGULAR_POINTS))
 def test_finite_gradients_at_the_singular_points(c172, case):
     """The slipstream's singular points (docs/model.md, section 7: zero thrust at zero
@@ -197,7 +185,7 @@ def test_finite_gradients_at_the_singular_points(c172, case):
     v, prop, throttle = SINGULAR_POINTS[case]
     s = _flight_state(ac, v, (0.0, 0.0, 0.0), prop)
     c = fj.Controls(throttle=throttle, elevator=0.3, rudder=-0.2)
-    g_k, g_s, f_k = _singular_point_derivatives(ac, ac.surfaces.control_slipstream, s, c)
+    g_k, g_s, f_k = _singular_point_derivatives(ac, s, c, "control_slipstream")
     for x in [g_k, f_k, *jax.tree.leaves(g_s)]:
         assert np.all(np.isfinite(np.asarray(x))), case
 

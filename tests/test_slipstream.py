@@ -161,7 +161,7 @@ def test_check_grads_through_the_slipstream_in_both_modes(c172):
 
     k = jnp.asarray(np.linspace(0.3, 0.9, 8))
     check_grads_compiled(f, (k, base.v_w, base.prop_omega), order=1, modes=("fwd", "rev"),
-                atol=1e-6, rtol=1e-6, eps=1e-5)
+                         atol=1e-6, rtol=1e-6, eps=1e-5)
     g = jax.jit(jax.jacrev(lambda k: f(k, base.v_w, base.prop_omega)))(k)
     assert np.all(np.isfinite(g)) and np.max(np.abs(g)) > 1e-3
 
@@ -184,16 +184,18 @@ SINGULAR_POINTS = {"at rest, stopped": ((0.0, 0.0, 0.0), 0.0, 0.0),
                    "tail first": ((-20.0, 0.0, 0.0), 200.0, 0.5)}
 
 
-@jax.jit
-def _singular_point_derivatives(ac, k, s, c):
-    """Reverse-mode derivatives with respect to the slipstream coefficients and the state,
-    forward mode with respect to the coefficients, of the derivative's summed rates (one
-    compiled program for every case)."""
+@functools.partial(jax.jit, static_argnames="field")
+def _singular_point_derivatives(ac, s, c, field):
+    """Reverse-mode derivatives with respect to the surfaces' `field` coefficients
+    (``"slipstream"`` or ``"control_slipstream"``) and the state, and forward mode with
+    respect to the coefficients, of the derivative's summed rates: one compiled program
+    for every case of a term."""
     def scalar(k, s):
-        a = eqx.tree_at(lambda a: a.surfaces.slipstream, ac, k)
+        a = eqx.tree_at(lambda a: getattr(a.surfaces, field), ac, k)
         d = _deriv(a, s, c)
         return jnp.sum(d.v_w) + jnp.sum(d.omega_b) + jnp.sum(d.prop_omega)
 
+    k = getattr(ac.surfaces, field)
     return (*jax.grad(scalar, argnums=(0, 1))(k, s), jax.jacfwd(scalar)(k, s))
 
 
@@ -205,8 +207,8 @@ def test_the_derivative_has_finite_gradients_at_the_singular_points(c172, case):
     ac = _washed(c172)
     v, prop, throttle = SINGULAR_POINTS[case]
     s = _flight_state(ac, v, (0.0, 0.0, 0.0), prop)
-    g_k, g_s, f_k = _singular_point_derivatives(ac, ac.surfaces.slipstream, s,
-                                                fj.Controls(throttle=throttle))
+    g_k, g_s, f_k = _singular_point_derivatives(ac, s, fj.Controls(throttle=throttle),
+                                                "slipstream")
     for x in [g_k, f_k, *jax.tree.leaves(g_s)]:
         assert np.all(np.isfinite(np.asarray(x))), case
 
