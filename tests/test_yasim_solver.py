@@ -133,25 +133,32 @@ def _with_figures(n0, values):
     return n0
 
 
-def _solution_derivatives():
-    """The solve of dhc2W as a function of the file numbers of :data:`FIGURES`: the
-    function, the numbers, the solution, the central differences (step 1e-4 of each
-    number) and the elasticity scales (rows, columns)."""
+def _solution_derivatives(*modes):
+    """The solve of dhc2W as a function of the file numbers of :data:`FIGURES`, and its
+    Jacobians: for each of `modes` (``jax.jacrev``, ``jax.jacfwd``) one compiled program
+    returns the solution and its Jacobian in that mode; the central differences (step 1e-4
+    of each number) evaluate the first program's solution, so that the whole check
+    compiles one program per mode (the solve's own compile, and its derivative's, each
+    take ~10 s on 2 cores). Returns the Jacobians, the differences and the elasticity
+    scales (rows, columns)."""
     model = model_of("dhc2__dhc2W")
     n0 = jax.tree.map(jnp.asarray, model.numbers)
 
     def vec(values):
         return _solution_vector(fy.solve(model, _with_figures(n0, values)))
 
+    programs = [jax.jit(lambda v, d=d: (vec(v), d(vec)(v))) for d in modes]
     v0 = jnp.stack([getattr(n0, g)[k] if i is None else getattr(n0, g)[k][i]
                     for g, k, i in FIGURES])
-    x0 = np.asarray(vec(v0))
+    first = lambda v: np.asarray(programs[0](v)[0])  # noqa: E731
+    x0 = first(v0)
     h = 1e-4 * np.abs(np.asarray(v0))
-    J_fd = np.stack([(np.asarray(vec(v0.at[k].add(h[k]))) - np.asarray(vec(v0.at[k].add(-h[k]))))
-                     / (2 * h[k]) for k in range(len(FIGURES))], axis=1)
+    J_fd = np.stack([(first(v0.at[k].add(h[k])) - first(v0.at[k].add(-h[k]))) / (2 * h[k])
+                     for k in range(len(FIGURES))], axis=1)
+    J_ad = [np.asarray(p(v0)[1]) for p in programs]
     row = np.array([abs(x0[0]), abs(x0[1]), 1.0, 1.0, 1.0])[:, None]
     col = np.abs(np.asarray(v0))[None, :]
-    return vec, v0, J_fd, row, col
+    return J_ad, J_fd, row, col
 
 
 @needs_corpus
@@ -165,8 +172,7 @@ def test_gradients_of_the_solution_match_finite_differences():
     1e-8 and the root's error (residuals ~1e-13 times a condition number ~1e3) far below;
     the derivatives agree to 2e-4 of the largest. Forward mode against reverse mode:
     :func:`test_forward_and_reverse_derivatives_of_the_solution_agree` (slow set)."""
-    vec, v0, J_fd, row, col = _solution_derivatives()
-    J_rev = np.asarray(jax.jacrev(vec)(v0))
+    (J_rev,), J_fd, row, col = _solution_derivatives(jax.jacrev)
     E_rev, E_fd = (J * col / row for J in (J_rev, J_fd))
     assert np.all(np.isfinite(E_rev))
     np.testing.assert_allclose(E_rev, E_fd, atol=2e-4 * np.abs(E_fd).max())
@@ -178,13 +184,11 @@ def test_gradients_of_the_solution_match_finite_differences():
 
 
 @needs_corpus
-@pytest.mark.slow  # the suite's time: a third compile of the solve's derivative (~45 s)
+@pytest.mark.slow  # the suite's time: the derivative compiled in both modes (~40 s)
 def test_forward_and_reverse_derivatives_of_the_solution_agree():
     """jacfwd (the custom_jvp rule itself) against central differences and against
     jacrev, to rounding (the same linear map evaluated in the two modes)."""
-    vec, v0, J_fd, row, col = _solution_derivatives()
-    J_fwd = np.asarray(jax.jacfwd(vec)(v0))
-    J_rev = np.asarray(jax.jacrev(vec)(v0))
+    (J_fwd, J_rev), J_fd, row, col = _solution_derivatives(jax.jacfwd, jax.jacrev)
     E_fwd, E_fd, E_rev = (J * col / row for J in (J_fwd, J_fd, J_rev))
     assert np.all(np.isfinite(E_fwd))
     np.testing.assert_allclose(E_fwd, E_fd, atol=2e-4 * np.abs(E_fd).max())
