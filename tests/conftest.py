@@ -22,7 +22,6 @@ SESSION_CACHE = os.environ["FLIGHTJAX_TEST_SESSION_CACHE"]
 os.environ.pop("FLIGHTJAX_NO_CACHE", None)
 os.environ["FLIGHTJAX_CACHE_DIR"] = SESSION_CACHE       # the CLI (`flightjax ...`)
 os.environ["JAX_COMPILATION_CACHE_DIR"] = SESSION_CACHE  # library code in subprocesses
-jax.config.update("jax_compilation_cache_dir", SESSION_CACHE)
 # store every program, not only those over JAX's default 1 s of compile: the notebooks and
 # CLI runs compile many small programs again in each fresh interpreter
 os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"
@@ -30,6 +29,30 @@ jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
 
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_platforms", "cpu")
+
+# This process's programs are compiled with LLVM at -O0 (XLA's own graph optimisations
+# all still run): the same IEEE arithmetic (XLA's CPU backend does not use fast-math
+# either way), a quarter less compile time, and compiling is most of what the suite does
+# (docs/performance.md, "The test suite's time"). The programs run up to twice as slowly,
+# which the suite's short rollouts do not notice. XLA reads XLA_FLAGS once, at the first
+# compile, so the flag is set for that compile and the environment then restored: the
+# subprocesses the tests start (the CLI, the notebooks, the determinism and float32
+# runs: the path a user's programs take) compile at XLA's default level. JAX keys its
+# persistent cache by the XLA_FLAGS in the environment, so these programs get their own
+# cache directory and never mix with the subprocesses'. FLIGHTJAX_TEST_FULL_OPT=1, or an
+# optimisation level of one's own in XLA_FLAGS, compiles at that level instead.
+_XLA_FLAGS = os.environ.get("XLA_FLAGS")
+LLVM_O0 = (os.environ.get("FLIGHTJAX_TEST_FULL_OPT", "").strip() in ("", "0")
+           and "xla_backend_optimization_level" not in (_XLA_FLAGS or ""))
+jax.config.update("jax_compilation_cache_dir",
+                  os.path.join(SESSION_CACHE, "llvm-O0") if LLVM_O0 else SESSION_CACHE)
+if LLVM_O0:
+    os.environ["XLA_FLAGS"] = f"{_XLA_FLAGS or ''} --xla_backend_optimization_level=0".strip()
+    jax.jit(lambda x: x + 1).lower(1.0).compile()
+    if _XLA_FLAGS is None:
+        del os.environ["XLA_FLAGS"]
+    else:
+        os.environ["XLA_FLAGS"] = _XLA_FLAGS
 
 
 #: The test files with the longest tests (gradient compiles, fits), collected first: the

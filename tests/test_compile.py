@@ -1,6 +1,9 @@
 """fj.COMPILER_OPTIONS (flightjax/_compile.py): a user's jit over a fixed aircraft with
-them agrees with a strict compile to rounding and keeps NaN, infinity and division."""
+them agrees with a strict compile to rounding and keeps NaN, infinity and division. And
+the test session's own compile level (tests/conftest.py: LLVM at -O0 in this process, XLA's
+default in the processes it starts) computes what the default level computes."""
 
+import os
 import pathlib
 
 import jax
@@ -12,7 +15,8 @@ import flightjax as fj
 CONFIGS = pathlib.Path(__file__).resolve().parents[1] / "configs"
 
 
-def test_a_rollout_with_the_options_agrees_with_a_strict_compile():
+def _rollout(compiler_options=None):
+    """4 s of the C172-like config, float64, compiled with `compiler_options`."""
     ac = fj.load_aircraft(CONFIGS / "c172.toml").aircraft
     st = fj.State.create(p_w=[0.0, 0.0, -1000.0], v_w=[55.0, 0.0, 3.0],
                          omega_b=[0.05, -0.1, 0.02], prop_omega=[230.0])
@@ -21,15 +25,32 @@ def test_a_rollout_with_the_options_agrees_with_a_strict_compile():
     def run(s):
         return fj.simulate(ac, s, 0.01, 400, controls=c)
 
-    fast = jax.jit(run, compiler_options=fj.COMPILER_OPTIONS)(st)
-    strict = jax.jit(run)(st)
+    return jax.jit(run, compiler_options=compiler_options)(st)
+
+
+def _assert_agree_to_rounding(a, b):
     # float64: reassociation and fused multiply-adds change each operation by about an
     # ulp (1.1e-16 relative); 4 s of a stable aircraft amplify such perturbations by far
     # less than 1e4, so 1e-12 of each channel's scale bounds the difference
     for name in ("p_w", "v_w", "q_wb", "omega_b", "prop_omega"):
-        a, b = np.asarray(getattr(fast, name)), np.asarray(getattr(strict, name))
-        scale = max(float(np.max(np.abs(b))), 1.0)
-        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12 * scale, err_msg=name)
+        x, y = np.asarray(getattr(a, name)), np.asarray(getattr(b, name))
+        scale = max(float(np.max(np.abs(y))), 1.0)
+        np.testing.assert_allclose(x, y, rtol=0, atol=1e-12 * scale, err_msg=name)
+
+
+def test_a_rollout_with_the_options_agrees_with_a_strict_compile():
+    _assert_agree_to_rounding(_rollout(fj.COMPILER_OPTIONS), _rollout())
+
+
+def test_the_sessions_compile_level_computes_what_the_default_level_does():
+    """This process compiles with LLVM at -O0 (tests/conftest.py); a program compiled at
+    XLA's default backend level (2, set per program here) agrees with it to rounding, and
+    the environment the tests' subprocesses inherit asks for no level of its own."""
+    from . import conftest
+
+    if conftest.LLVM_O0:
+        assert "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", "")
+    _assert_agree_to_rounding(_rollout(), _rollout({"xla_backend_optimization_level": 2}))
 
 
 def test_nans_infinities_and_division_are_honoured():
