@@ -544,9 +544,12 @@ def test_thrusters_and_jets_are_fitted_coefficients():
     controls = eqx.tree_at(lambda c: c.throttle, r.controls, jnp.asarray(0.6))
     d = synthetic_flight(truth, r.state, controls, mn.doublet("elevator", 0.1, 0.5, 1.0),
                          4.0, 0.02, noise={})
-    res = fit(ac, d, ["motor.thrust"], steps=30)
-    # noise-free data: the truth is the minimum; 1e-3 is far above the solver's tolerance
-    # and far below the 25 % the fit starts from
+    # noise-free data: the loss reaches its rounding floor (~1e-28) by about the 5th
+    # iteration, where the relative stall test cannot hold (the predicted decrease is the
+    # floor itself), so the fit runs every step it is given: 10, twice what it needs
+    res = fit(ac, d, ["motor.thrust"], steps=10)
+    # the truth is the minimum; 1e-3 is far above the solver's tolerance and far below
+    # the 25 % the fit starts from
     assert res.values[0] == pytest.approx(150.0, rel=1e-3)
 
 

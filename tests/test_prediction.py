@@ -60,13 +60,15 @@ def test_windows_match_one_simulation_per_window(twin):
         for k, v in ref.items():
             assert getattr(e, k) == pytest.approx(v, rel=1e-9, abs=1e-12), (horizon, k)
         assert getattr(e, "altitude") > 0.1  # a wrong drag shows
-    # pooled over flights: the RMS of the concatenated errors of each
+    # pooled over flights: the RMS of the concatenated errors of each (two windows of
+    # 50 steps in each half: the mean of the halves' mean squares)
     half = [clean[:101], clean[100:]]
     both = fj.prediction_error(wrong, half, horizon=1.0)
-    one = [fj.prediction_error(wrong, f, horizon=1.0) for f in half]
+    one = [_by_hand(wrong, f, 1.0) for f in half]
     assert both.n_predictions == 4
-    assert both.altitude == pytest.approx(np.sqrt(np.mean([o.altitude**2 for o in one])),
-                                          rel=1e-12)
+    for k in one[0]:
+        assert getattr(both, k) == pytest.approx(np.sqrt(np.mean([o[k]**2 for o in one])),
+                                                 rel=1e-9, abs=1e-12), k
     assert "altitude" in str(both) and "4 prediction(s) of 1 s" in str(both)
 
 
