@@ -58,22 +58,23 @@ def _batched(acs, states, controls, wind, fleet):
     return jax.tree.map(lambda x: jnp.moveaxis(x, -1, 0), d)
 
 
-def _derivatives(f, ac, dac, states, c, wind, ds, proj, pick):
-    """Per state, from one compiled program: the value ``f(ac, s, c, wind)`` (evaluated
-    without autodiff: a custom rule's primal is not the plain path), its jvp along
-    ``(dac, ds)``, and the gradient of the projection ``sum(f(...) * proj)`` with respect
-    to the aircraft (what ``pick`` takes of it) and the state. (One program rather than
-    three: the compiles are most of these tests' time.)"""
-    def one(s, ci, w, d_s, p):
-        value = f(ac, s, ci, w)
-        tangent = jax.jvp(lambda a, s: f(a, s, ci, w), (ac, s), (dac, d_s))[1]
+def _tangents(f, ac, dac, states, c, wind, ds):
+    """Per state: the jvp of ``f(ac, s, c, wind)`` along ``(dac, ds)``."""
+    def one(s, ci, w, d_s):
+        return jax.jvp(lambda a, s: f(a, s, ci, w), (ac, s), (dac, d_s))[1]
+    return jax.jit(jax.vmap(one))(states, c, wind, ds)
 
+
+def _cotangents(f, ac, states, c, wind, proj, pick):
+    """Per state: the gradient of the projection ``sum(f(ac, s, c, wind) * proj)`` with
+    respect to the aircraft (what ``pick`` takes of it) and the state."""
+    def one(s, ci, w, p):
         def scalar(a, s):
             d = f(a, s, ci, w)
             return sum(jnp.sum(getattr(d, k) * getattr(p, k)) for k in FIELDS)
         g_a, g_s = jax.grad(scalar, argnums=(0, 1))(ac, s)
-        return value, tangent, pick(g_a), g_s
-    return jax.jit(jax.vmap(one))(states, c, wind, ds, proj)
+        return pick(g_a), g_s
+    return jax.jit(jax.vmap(one))(states, c, wind, proj)
 
 
 # the UAV in the slow set (the suite's time): its terms are the C172's (a propeller and
@@ -86,17 +87,21 @@ def test_one_aircraft_equals_the_oracle_in_value_and_both_modes(name):
     states = _states(ac, B, rng)
     c = jax.tree.map(lambda x: x[:, 0], _controls(B, rng))
     wind = jnp.asarray(rng.normal(size=(B, 3)) * 5.0)
+    kern = jax.jit(jax.vmap(_kernel_one, in_axes=(None, 0, 0, 0)))
+    orac = jax.jit(jax.vmap(_oracle_one, in_axes=(None, 0, 0, 0)))
+    _assert_close(kern(ac, states, c, wind), orac(ac, states, c, wind), what=name)
 
-    # the value, the tangent along a random direction of the state and of every surface
+    # both modes: the tangent along a random direction of the state and of every surface
     # coefficient (jvp), and the gradient of a random projection (vjp), for each state
     ds = jax.tree.map(lambda x: jnp.asarray(rng.normal(size=x.shape)), states)
     dac = _direction(ac, rng)
     proj = jax.tree.map(lambda x: jnp.asarray(rng.normal(size=x.shape)), states)
-    (v_k, t_k, gk_c0, gk_s), (v_o, t_o, go_c0, go_s) = (
-        _derivatives(f, ac, dac, states, c, wind, ds, proj, lambda g: g.surfaces.c0)
+    _assert_close(*(_tangents(f, ac, dac, states, c, wind, ds) for f in (_kernel_one,
+                                                                        _oracle_one)),
+                  what=f"{name} jvp")
+    (gk_c0, gk_s), (go_c0, go_s) = (
+        _cotangents(f, ac, states, c, wind, proj, lambda g: g.surfaces.c0)
         for f in (_kernel_one, _oracle_one))
-    _assert_close(v_k, v_o, what=name)
-    _assert_close(t_k, t_o, what=f"{name} jvp")
     _assert_close(gk_s, go_s, what=f"{name} vjp state")
     np.testing.assert_allclose(gk_c0, go_c0, rtol=RTOL,
                                atol=RTOL * float(np.max(np.abs(go_c0))))
@@ -117,23 +122,27 @@ def test_batched_kernel_equals_the_oracle_in_value_and_both_modes(fleet):
     c = jax.tree.map(lambda x: x[:, 0], _controls(B, rng))
     wind = jnp.asarray(rng.normal(size=(B, 3)) * 5.0)
     ref = jax.vmap(_oracle_one, in_axes=(0 if fleet else None, 0, 0, 0))
+
+    def batched(acs, states):
+        return _batched(acs, states, c, wind, fleet)
+
+    _assert_close(jax.jit(batched)(acs, states), jax.jit(ref)(acs, states, c, wind),
+                  what="value")
     ds = jax.tree.map(lambda x: jnp.asarray(rng.normal(size=x.shape)), states)
+    t_k = jax.jit(lambda s, d: jax.jvp(lambda s: batched(acs, s), (s,), (d,))[1])(states, ds)
+    t_o = jax.jit(lambda s, d: jax.jvp(lambda s: ref(acs, s, c, wind), (s,), (d,))[1])(
+        states, ds)
+    _assert_close(t_k, t_o, what="jvp")
     proj = jax.tree.map(lambda x: jnp.asarray(rng.normal(size=x.shape)), states)
 
-    def value_jvp_vjp(f):
-        """One compiled program per implementation (the compiles are the test's time)."""
-        def all_three(s, d):
-            def scalar(s):
-                return sum(jnp.sum(getattr(f(s), k) * getattr(proj, k)) for k in FIELDS)
-            return f(s), jax.jvp(f, (s,), (d,))[1], jax.grad(scalar)(s)
-        return jax.jit(all_three)(states, ds)
+    def grad_of(f):
+        def scalar(s):
+            d = f(s)
+            return sum(jnp.sum(getattr(d, k) * getattr(proj, k)) for k in FIELDS)
+        return jax.jit(jax.grad(scalar))(states)
 
-    (v_k, t_k, g_k), (v_o, t_o, g_o) = (
-        value_jvp_vjp(f) for f in (lambda s: _batched(acs, s, c, wind, fleet),
-                                   lambda s: ref(acs, s, c, wind)))
-    _assert_close(v_k, v_o, what="value")
-    _assert_close(t_k, t_o, what="jvp")
-    _assert_close(g_k, g_o, what="vjp")
+    _assert_close(grad_of(lambda s: batched(acs, s)), grad_of(lambda s: ref(acs, s, c, wind)),
+                  what="vjp")
 
 
 def test_forward_mode_through_simulate_batch_matches_grad_and_finite_differences():
@@ -183,18 +192,23 @@ def _term_equals_oracle(ac, without, field, seed, what, other):
     states = _states(ac, B, rng)
     c = jax.tree.map(lambda x: x[:, 0], _controls(B, rng))
     wind = jnp.asarray(rng.normal(size=(B, 3)) * 5.0)
+    kern = jax.jit(jax.vmap(_kernel_one, in_axes=(None, 0, 0, 0)))
+    orac = jax.jit(jax.vmap(_oracle_one, in_axes=(None, 0, 0, 0)))
+    d_k, d_o = kern(ac, states, c, wind), orac(ac, states, c, wind)
+    _assert_close(d_k, d_o, what=what)
+    assert not np.allclose(d_o.omega_b, orac(without, states, c, wind).omega_b)
+
     ds = jax.tree.map(lambda x: jnp.asarray(rng.normal(size=x.shape)), states)
     dac = eqx.tree_at(lambda a: getattr(a.surfaces, field), _direction(ac, rng),
                       jnp.asarray(rng.normal(size=ac.n_surfaces)))
+    _assert_close(*(_tangents(f, ac, dac, states, c, wind, ds) for f in (_kernel_one,
+                                                                        _oracle_one)),
+                  what=f"{what} jvp")
     proj = jax.tree.map(lambda x: jnp.asarray(rng.normal(size=x.shape)), states)
-    (d_k, t_k, (gk_k, gk_r), gk_s), (d_o, t_o, (go_k, go_r), go_s) = (
-        _derivatives(f, ac, dac, states, c, wind, ds, proj,
-                     lambda g: (getattr(g.surfaces, field), other(g)))
+    ((gk_k, gk_r), gk_s), ((go_k, go_r), go_s) = (
+        _cotangents(f, ac, states, c, wind, proj,
+                    lambda g: (getattr(g.surfaces, field), other(g)))
         for f in (_kernel_one, _oracle_one))
-    _assert_close(d_k, d_o, what=what)
-    orac = jax.jit(jax.vmap(_oracle_one, in_axes=(None, 0, 0, 0)))
-    assert not np.allclose(d_o.omega_b, orac(without, states, c, wind).omega_b)
-    _assert_close(t_k, t_o, what=f"{what} jvp")
     _assert_close(gk_s, go_s, what=f"{what} vjp state")
     for a, b in ((gk_k, go_k), (gk_r, go_r)):
         assert np.all(np.isfinite(a)) and np.max(np.abs(b)) > 0
