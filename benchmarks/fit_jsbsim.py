@@ -439,9 +439,11 @@ def main() -> int:
                     "torque at a throttle setting, equations 4.16-4.17) at the same power "
                     f"and {YASIM_ENGINE_RPM:g} rpm, and fit its min_throttle within "
                     f"{MIN_THROTTLE_BOUNDS}")
-    ap.add_argument("--unidentifiable", choices=("fix", "fix-if-free"), default="fix",
+    ap.add_argument("--unidentifiable", choices=("fix", "fix-if-free", "report"),
+                    default="fix",
                     help="fj.fit's rule for a parameter the data cannot determine (default "
-                    "fix; fix-if-free undoes a hold that raises the loss)")
+                    "fix; fix-if-free undoes a hold that raises the loss; report holds "
+                    "nothing and only reports it: use with --bounds)")
     ap.add_argument("--throttle-slopes", type=int, default=0, metavar="K",
                     help="with --yasim-engine: fit its throttle law (docs/model.md, equation "
                     "4.27) as K slopes over equal throttle intervals, from YASim's line, as a "
@@ -576,7 +578,8 @@ def main() -> int:
                                      ("yasim-engine", args.yasim_engine),
                                      (f"throttle-slopes{args.throttle_slopes}",
                                       args.throttle_slopes > 1),
-                                     ("fix-if-free", args.unidentifiable == "fix-if-free"))
+                                     ("fix-if-free", args.unidentifiable == "fix-if-free"),
+                                     ("hold-nothing", args.unidentifiable == "report"))
                if on]
     variant += [f"{p}={lo:g}:{hi:g}@{extra_group[p] + 1}" for p, (lo, hi) in extra.items()]
     variant += [f"bounds-{p}={lo:g}:{hi:g}" for p, (lo, hi) in override.items()]
