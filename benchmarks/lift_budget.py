@@ -37,14 +37,6 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 GROUPS = ("wing", "htail", "fin", "fuselage", "landing_gear")
 
 
-def body_acceleration_z(aircraft, flight) -> float:
-    """Body-z acceleration, m/s^2, at the flight's first sample with its first controls."""
-    s0 = flight.initial_state()
-    c0 = jax.tree.map(lambda x: x[0] if jnp.ndim(x) else x, flight.controls(1))
-    d = fj.state_derivative(aircraft, aircraft.mass_properties(), s0, c0, jnp.zeros(3))
-    return float((fj.rotations.quat_to_matrix(s0.q_wb).T @ d.v_w)[2])
-
-
 def without(aircraft, prefix):
     """`aircraft` with the drag areas of the surfaces named ``prefix*`` set to 0."""
     m = jnp.asarray([n.startswith(prefix) for n in aircraft.surface_names])
@@ -67,11 +59,18 @@ def main() -> int:
     print("| condition | JSBSim's alpha [deg] | model's imbalance | "
           + " | ".join(groups) + " | C_L S, model | C_L S, needed |")
     print("|---" * (5 + len(groups)) + "|")
+    flights = [fj.jsbsim.record(F.MODEL[0], m, seconds=0.5, airspeed_mps=v, altitude_m=h)
+               for v, h, _, m in conditions]
+
+    def body_z(aircraft):  # dw/dt at each flight's first sample (fit_jsbsim's equilibrium)
+        return [row[2][1] for row in F.equilibrium_residuals(aircraft, conditions, flights)]
+
+    totals = body_z(ac)
+    by_group = [body_z(without(ac, g)) for g in groups]
     alpha, have, need = [], [], []
-    for v, h, _, m in conditions:
-        f = fj.jsbsim.record(F.MODEL[0], m, seconds=0.5, airspeed_mps=v, altitude_m=h)
-        total = body_acceleration_z(ac, f)
-        parts = [total - body_acceleration_z(without(ac, g), f) for g in groups]
+    for i, ((v, h, _, _), f) in enumerate(zip(conditions, flights, strict=True)):
+        total = totals[i]
+        parts = [total - rest[i] for rest in by_group]
         q = 0.5 * float(density(-f.p_w[0][2])) * float(np.linalg.norm(f.v_w[0])) ** 2
         a = float(f.metadata["trim_alpha_rad"])
         aero = sum(parts)

@@ -150,12 +150,13 @@ def _solution_derivatives(*modes):
     programs = [jax.jit(lambda v, d=d: (vec(v), d(vec)(v))) for d in modes]
     v0 = jnp.stack([getattr(n0, g)[k] if i is None else getattr(n0, g)[k][i]
                     for g, k, i in FIGURES])
+    at_v0 = [p(v0) for p in programs]
+    x0 = np.asarray(at_v0[0][0])
+    J_ad = [np.asarray(J) for _, J in at_v0]
     first = lambda v: np.asarray(programs[0](v)[0])  # noqa: E731
-    x0 = first(v0)
     h = 1e-4 * np.abs(np.asarray(v0))
     J_fd = np.stack([(first(v0.at[k].add(h[k])) - first(v0.at[k].add(-h[k]))) / (2 * h[k])
                      for k in range(len(FIGURES))], axis=1)
-    J_ad = [np.asarray(p(v0)[1]) for p in programs]
     row = np.array([abs(x0[0]), abs(x0[1]), 1.0, 1.0, 1.0])[:, None]
     col = np.abs(np.asarray(v0))[None, :]
     return J_ad, J_fd, row, col
