@@ -444,6 +444,10 @@ def main() -> int:
                     help="fj.fit's rule for a parameter the data cannot determine (default "
                     "fix; fix-if-free undoes a hold that raises the loss; report holds "
                     "nothing and only reports it: use with --bounds)")
+    ap.add_argument("--steady-start", action="store_true",
+                    help="weigh each training flight's trim too: the model's accelerations "
+                    "at its first sample (JSBSim's trimmed state and controls), "
+                    "fj.fit(steady_start=True), at the weights accel_b and omega_dot_b")
     ap.add_argument("--throttle-slopes", type=int, default=0, metavar="K",
                     help="with --yasim-engine: fit its throttle law (docs/model.md, equation "
                     "4.27) as K slopes over equal throttle intervals, from YASim's line, as a "
@@ -579,7 +583,8 @@ def main() -> int:
                                      (f"throttle-slopes{args.throttle_slopes}",
                                       args.throttle_slopes > 1),
                                      ("fix-if-free", args.unidentifiable == "fix-if-free"),
-                                     ("hold-nothing", args.unidentifiable == "report"))
+                                     ("hold-nothing", args.unidentifiable == "report"),
+                                     ("steady-start", args.steady_start))
                if on]
     variant += [f"{p}={lo:g}:{hi:g}@{extra_group[p] + 1}" for p, (lo, hi) in extra.items()]
     variant += [f"bounds-{p}={lo:g}:{hi:g}" for p, (lo, hi) in override.items()]
@@ -642,6 +647,7 @@ def main() -> int:
             res = fj.fit(aircraft, train, bounded(cfg.aircraft, selected, extra), dt=DT,
                          segment_seconds=segment, steps=steps, tol=TOL, method=args.method,
                          weights=weights, unidentifiable=args.unidentifiable,
+                         steady_start=args.steady_start,
                          callback=lambda i, loss, g: print(f"  {name}: iteration {i}: loss "
                                                            f"{loss:.5g}", file=sys.stderr))
         aircraft = res.aircraft

@@ -418,6 +418,17 @@ def cmd_fit(args) -> int:
         from ._validation import InputError
 
         raise InputError(f"--horizon: must be seconds > 0, got {args.horizon}")
+    weights = {}
+    for e in args.weight:
+        k, eq, v = e.partition("=")
+        try:
+            weights[k] = float(v)
+        except ValueError:
+            weights[k] = None
+        if not eq or weights[k] is None:
+            from ._validation import InputError
+
+            raise InputError(f"--weight: expected CHANNEL=SIGMA, got {e!r}")
     start = time.perf_counter()
     total = args.steps or DEFAULT_STEPS[args.optimizer]
 
@@ -431,7 +442,8 @@ def cmd_fit(args) -> int:
         result = fit(cfg.aircraft, flights, args.fit, method=args.method, steps=args.steps,
                      optimizer=args.optimizer, dt=args.dt, segment_seconds=args.segment,
                      tol=args.tol, callback=progress, checkpoint=checkpoint, resume=resume,
-                     unidentifiable=args.unidentifiable)
+                     unidentifiable=args.unidentifiable, weights=weights,
+                     steady_start=args.steady_start)
     print(file=sys.stderr)
     truth = flights[0].metadata.get("true_values") if flights[0].metadata else None
     print(result.table(dict(truth) if isinstance(truth, dict) else None))
@@ -543,6 +555,13 @@ def build_parser() -> argparse.ArgumentParser:
                    "float64, 1e-5 in float32; 0: run all --steps)")
     p.add_argument("--segment", type=float, default=2.0,
                    help="multiple-shooting segment length, s (output error)")
+    p.add_argument("--weight", action="append", default=[], metavar="CHANNEL=SIGMA",
+                   help="a residual weight: the channel's noise level (p_w, v_w, q_wb, "
+                   "omega_b, prop_omega, accel_b, omega_dot_b; repeatable)")
+    p.add_argument("--steady-start", action="store_true",
+                   help="the flights start in steady flight (trimmed): weigh the model's "
+                   "accelerations at each first sample too, at the weights accel_b and "
+                   "omega_dot_b")
     p.add_argument("--validate", nargs="+", default=None, metavar="FILE",
                    help="held-out flight files: print the RMS error of open-loop predictions "
                    "of them (airspeed, altitude, pitch, roll) before and after the fit")

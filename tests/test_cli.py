@@ -110,6 +110,39 @@ def test_fit_command_takes_several_flights_and_validates_on_held_out_ones(tmp_pa
         main(["fit", C172, str(files[0]), "--fit", "wing*.c0", "--validate"])
 
 
+def test_fit_command_passes_weights_and_steady_starts(tmp_path, monkeypatch, capsys):
+    """`--weight CHANNEL=SIGMA` (repeatable) and `--steady-start` reach fj.fit; a malformed
+    or unknown weight is a clear error naming it (exit code 2, no traceback)."""
+    import jax
+
+    from flightjax._identification import fit as fit_module
+
+    cfg = fj.load_aircraft(C172)
+    r = fj.trim(cfg.aircraft, 50.0, 1000.0)
+    data = fj.synthetic_flight(cfg.aircraft, r.state, r.controls, None, 1.0, 0.02,
+                               key=jax.random.PRNGKey(0))
+    path = tmp_path / "flight.csv"
+    fj.write_csv(data, path)
+    seen = {}
+    real_fit = fit_module.fit
+
+    def spy(*a, **kw):
+        seen.update(kw)
+        return real_fit(*a, **{**kw, "steps": 1})
+
+    monkeypatch.setattr(fit_module, "fit", spy)
+    assert main(["fit", C172, str(path), "--fit", "prop.J0", "--segment", "1",
+                 "--weight", "accel_b=0.01", "--weight", "omega_dot_b=0.02",
+                 "--steady-start"]) == 0
+    assert seen["weights"] == {"accel_b": 0.01, "omega_dot_b": 0.02}
+    assert seen["steady_start"] is True
+    capsys.readouterr()
+    for bad, message in (("accel_b", "--weight: expected CHANNEL=SIGMA, got 'accel_b'"),
+                         ("accel=0.1", "weights.accel: not a channel")):
+        assert main(["fit", C172, str(path), "--fit", "prop.J0", "--weight", bad]) == 2
+        assert message in capsys.readouterr().err
+
+
 def test_the_console_script_entry_point_resolves():
     """pyproject's `flightjax` script names an importable function: the README's demo
     command runs through it (it named the old public `flightjax.cli` after the layout

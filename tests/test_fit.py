@@ -320,6 +320,8 @@ def test_bad_data_is_a_clear_error(c172, stall_data):
         make_problem(ac, stall_data, SELECT, method="magic")
     with pytest.raises(fj.InputError, match=r"weights.v_w: must be a positive number"):
         make_problem(ac, stall_data, SELECT, weights={"v_w": -1.0})
+    with pytest.raises(fj.InputError, match=r"weights.accel: not a channel; .*accel_b"):
+        make_problem(ac, stall_data, SELECT, weights={"accel": 0.01})  # a typo, not ignored
     with pytest.raises(fj.InputError, match="non-monotonic|strictly increasing|must be"):
         t = np.asarray(stall_data.t).copy()
         t[5] = t[3]
@@ -338,6 +340,7 @@ def test_a_parameter_the_data_cannot_see_is_held_at_its_prior(c172, stall_data):
         res = fit(ac, short, sel, method="equation_error", theta0=np.log([1.2, 3.0]),
                   weights=WEIGHTS)
     assert res.fixed == ("fuselage.control_gain[0]",)
+    assert res.at_bound == () and "bound" not in res.table()  # unbounded, and one held
     assert res.theta[1] == 0.0 and res.identifiable.tolist() == [True, False]
     assert res.values[0] == pytest.approx(res.initial[0], rel=0.01)  # c0 recovered
     assert np.isnan(res.correlation[1, 0]) and res.correlation[0, 0] == pytest.approx(1.0)
@@ -365,6 +368,10 @@ def test_bounds_hold_inside_the_iteration(c172, stall_data):
     assert res.values[0] == pytest.approx(1.1 * v, rel=1e-12)
     assert all(b <= a for a, b in zip(res.loss_history, res.loss_history[1:]))
     assert "steps limit" in res.message or res.status == "converged"
+    # said so: the standard error from the curvature is not that of a free parameter
+    assert res.at_bound == (("wing*.c0", "lower"),)
+    assert "on a bound: wing*.c0 (lower)" in res.message
+    assert "(on its lower bound)" in res.table()
     gain = ParameterSpace(ac, ["htail*.control_gain[0]"]).values(np.zeros(1))[0]
     assert gain < 0  # a scale factor keeps the sign: bounds of the other sign are an error
     with pytest.raises(fj.InputError, match="do not include a positive multiple"):
@@ -676,3 +683,115 @@ def test_a_fit_to_several_conditions_predicts_a_held_out_one(c172):
     for k in ("airspeed", "altitude", "pitch"):  # the wrong start is well outside
         assert getattr(e_start, k) > 3 * (getattr(e_truth, k) + 3 * sigma[
             ("airspeed", "altitude", "pitch").index(k)]), k
+
+
+def _first_sample(flight):
+    """A flight's first state and controls, as simulate takes them."""
+    s0 = flight.initial_state()
+    c = flight.controls(1)
+    return s0, jax.tree.map(lambda x: x[0] if jnp.ndim(x) else x, c)
+
+
+def test_steady_start_residuals_are_the_body_accelerations_at_each_first_sample(c172,
+                                                                                 stall_data):
+    """``steady_start=True`` adds six residuals per flight: the rate of change of the
+    body-axis velocity and of the body rates at the flight's first sample, over
+    ``accel_b`` and ``omega_dot_b``. Checked against finite differences of a rollout from
+    that state (independent of the formula ``R^T dv_w/dt - omega_b x v_b``), on a flight
+    that starts mid-manoeuvre (rates ~0.1 rad/s, so the rotation term counts) and one
+    that starts at the model's own trim, where they vanish to trim's tolerance (1e-10)."""
+    ac, r = c172
+    trimmed = synthetic_flight(ac, r.state, r.controls, _manoeuvre(False), 2.0, 0.02,
+                               noise={})
+    turning = stall_data.crop(1.6, 3.6)
+    flights = [turning, trimmed]
+    sig = {"accel_b": 0.3, "omega_dot_b": 0.02}
+    kw = dict(weights=WEIGHTS | sig, segment_seconds=1.0)
+    plain = make_problem(ac, flights, SELECT, **kw)
+    steady = make_problem(ac, flights, SELECT, steady_start=True, **kw)
+    assert steady.n_residuals == plain.n_residuals + 6 * len(flights)
+    theta = jnp.asarray(OFF) * 0.1
+    r_all = jax.jit(steady.residuals)(theta, steady.initial_locals(), steady.arrays)
+    r_plain = jax.jit(plain.residuals)(theta, plain.initial_locals(), plain.arrays)
+    np.testing.assert_array_equal(r_all[:-12], r_plain)  # the same program's first part
+    got = np.asarray(r_all[-12:]).reshape(2, 6) * np.array([sig["accel_b"]] * 3
+                                                           + [sig["omega_dot_b"]] * 3)
+
+    moved = steady.space.apply(theta)
+    h = 1e-4  # s: one-sided second-order differences, truncation ~h^2 |d3x/dt3| << 1e-6
+    for k, f in enumerate(flights):
+        s0, c0 = _first_sample(f)
+        traj = fj.simulate(moved, s0, h, 2, controls=c0)
+        R = jax.vmap(fj.rotations.quat_to_matrix)(traj.q_wb)
+        v_b = np.einsum("nji,nj->ni", np.asarray(R), np.asarray(traj.v_w))
+        w_b = np.asarray(traj.omega_b)
+        fd = np.concatenate([(-3 * v_b[0] + 4 * v_b[1] - v_b[2]) / (2 * h),
+                             (-3 * w_b[0] + 4 * w_b[1] - w_b[2]) / (2 * h)])
+        np.testing.assert_allclose(got[k], fd, rtol=0, atol=1e-6, err_msg=f"flight {k}")
+    assert np.max(np.abs(got[0, 3:])) > 0.05  # the manoeuvring start is far from steady
+
+    at_truth = jax.jit(steady.residuals)(jnp.zeros(4), steady.initial_locals(),
+                                         steady.arrays)[-6:]
+    accel = np.asarray(at_truth) * np.array([sig["accel_b"]] * 3 + [sig["omega_dot_b"]] * 3)
+    np.testing.assert_allclose(accel, 0.0, atol=1e-9)
+    with pytest.raises(fj.InputError, match="steady_start: must be True or False"):
+        make_problem(ac, flights, SELECT, steady_start="first")
+
+
+def test_steady_start_enters_the_normal_equations(c172, stall_data):
+    """The output-error solver builds its normal equations by blocks (segments, then the
+    residuals of theta alone); with steady starts and a prior, the gradient and the loss
+    they give must be those of the full residual vector (float64 sums of ~10^4 terms:
+    1e-9 relative is far above rounding, a missing block is off by its own size)."""
+    from flightjax._identification.problem import normal_equations
+
+    ac, _ = c172
+    sel = [*SELECT[:3], Param("prop.J0", prior=(0.3, 0.05))]
+    pb = make_problem(ac, [stall_data.crop(0.0, 2.0), stall_data.crop(1.6, 3.6)], sel,
+                      weights=WEIGHTS | {"accel_b": 0.01}, segment_seconds=1.0,
+                      steady_start=True)
+    theta = jnp.asarray(OFF) * 0.1
+    loc = pb.initial_locals()
+    r, Hgg, gg, *_ = jax.jit(lambda th: normal_equations(pb, th, loc, pb.arrays))(theta)
+
+    def loss(th):
+        return 0.5 * jnp.sum(pb.residuals(th, loc, pb.arrays) ** 2)
+
+    value, grad = jax.jit(jax.value_and_grad(loss))(theta)
+    np.testing.assert_allclose(0.5 * np.sum(np.asarray(r) ** 2), value, rtol=1e-12)
+    np.testing.assert_allclose(gg, grad, rtol=1e-9, atol=1e-9 * np.max(np.abs(grad)))
+    steady_only = pb.global_residuals(theta, pb.arrays["steady"])
+    assert steady_only.shape == (6 * 2 + 1,) and float(jnp.sum(steady_only[:12] ** 2)) > 1.0
+
+
+def test_steady_start_balances_the_fitted_model_at_the_recorded_trim(c172):
+    """A model that cannot match the data (its fuselage has twice the truth's drag area, not
+    fitted) is fitted by output error to a noise-free flight that starts at the truth's
+    trim, with ``steady_start`` and the accelerations weighted at 1e-5: the propeller's
+    thrust coefficient and the wing's and the tail's incidence (three unknowns for the
+    three accelerations of straight flight that the symmetric ones cannot reach) balance
+    the model at the recorded trim. The output error still pulls at the balance (it fits
+    the flight with the wrong drag); measured, that pull leaves ~5e-4 at a weight of 1e-4
+    (scaling with the weight: ~5e-6 here), against 0.16 m/s^2 unbalanced at the start and
+    after the same fit without steady starts."""
+    truth, r = c172
+    data = synthetic_flight(truth, r.state, r.controls, _manoeuvre(False), 2.0, 0.02,
+                            noise={})
+    i = [k for k, n in enumerate(truth.surface_names) if n.startswith("fuselage")]
+    draggy = eqx.tree_at(lambda a: a.surfaces.c0, truth,
+                         jnp.asarray(truth.surfaces.c0).at[np.asarray(i)].multiply(2.0))
+    s0, c0 = _first_sample(data)
+
+    def first_accelerations(aircraft):  # du/dt, dw/dt (m/s^2), dq/dt (rad/s^2)
+        d = fj.state_derivative(aircraft, aircraft.mass_properties(), s0, c0, jnp.zeros(3))
+        a_b = fj.rotations.quat_to_matrix(s0.q_wb).T @ d.v_w
+        return np.abs(np.concatenate([np.asarray(a_b)[[0, 2]], np.asarray(d.omega_b)[[1]]]))
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", IdentifiabilityWarning)
+        res = fit(draggy, data, ["wing*.cz0", "htail*.cz0", "prop.F0"], segment_seconds=1.0,
+                  weights=WEIGHTS | {"accel_b": 1e-5, "omega_dot_b": 1e-5}, steps=30,
+                  steady_start=True, unidentifiable="report")
+    assert first_accelerations(draggy)[0] > 0.1  # the extra drag
+    balanced = first_accelerations(res.aircraft)
+    assert np.all(balanced < 1e-4), (balanced, res.message)

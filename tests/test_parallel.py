@@ -422,7 +422,7 @@ _SHARDED = textwrap.dedent("""
     for k in ("CL", "CD", "Cm"):
         np.testing.assert_allclose(getattr(p4, k), getattr(p1, k), rtol=1e-12, atol=1e-14)
     # an output-error fit with its 3 segments split over 4 devices (uneven: padded by the
-    # partitioner) equals the single-device solver to rounding, and really is partitioned
+    # partitioner), and a steady start, equals the single-device solver to rounding, and really is partitioned
     import re
     from flightjax import manoeuvres as mn
     from flightjax._identification.fit import fit, lm_solve, make_problem
@@ -431,8 +431,10 @@ _SHARDED = textwrap.dedent("""
     d = synthetic_flight(ac, r.state, r.controls, mn.input_3211("elevator", 0.1, 1.0, 0.7),
                          6.0, 0.02, key=jax.random.PRNGKey(3))
     sel, th0 = ["wing*.c0", "wing*.cz"], jnp.asarray([0.1, -0.1])
-    f4 = fit(ac, d, sel, steps=5, iterations_per_call=5, devices=4, theta0=th0)
-    pb1, pb4 = make_problem(ac, d, sel), _sharded(make_problem(ac, d, sel), 4)
+    # (with a steady start: its residuals, of theta alone, stay on every device)
+    kw = dict(steady_start=True)
+    f4 = fit(ac, d, sel, steps=5, iterations_per_call=5, devices=4, theta0=th0, **kw)
+    pb1, pb4 = make_problem(ac, d, sel, **kw), _sharded(make_problem(ac, d, sel, **kw), 4)
     assert pb1.sharding is None and pb4.n_segments == 3 and pb4.sharding is not None
     th1, _, _, losses1, _ = jax.jit(lambda th, loc, arr: lm_solve(pb1, th, loc, arr, 5))(
         th0, pb1.initial_locals(), pb1.arrays)

@@ -60,6 +60,10 @@ class FitResult(eqx.Module):
     - `kept`: names of the parameters whose standard error was above the threshold but
       whose hold at the prior raised the loss (they are determined together with
       others, so they stay free; flagged as not identifiable, with their correlations).
+    - `at_bound`: ``((name, "lower" or "upper"), ...)``: the free parameters that end on one
+      of their bounds (:class:`Param`'s `bounds`, or a coefficient's valid range): the data
+      pull them further, so their standard errors (from the curvature, as if they were
+      free) do not say how well the data determine them.
     """
 
     aircraft: Aircraft
@@ -76,6 +80,8 @@ class FitResult(eqx.Module):
     warnings: tuple[str, ...] = eqx.field(static=True, converter=tuple, default=())
     fixed: tuple[str, ...] = eqx.field(static=True, converter=tuple, default=())
     kept: tuple[str, ...] = eqx.field(static=True, converter=tuple, default=())
+    at_bound: tuple[tuple[str, str], ...] = eqx.field(static=True, converter=tuple,
+                                                      default=())
 
     def table(self, true_values: dict | None = None) -> str:
         """A text report: initial, fitted, standard error (and true value if known)."""
@@ -95,6 +101,9 @@ class FitResult(eqx.Module):
                 row += "  (not identifiable alone: kept, its hold cost the fit)"
             elif not self.identifiable[i]:
                 row += "  (not identifiable)"
+            side = dict(self.at_bound).get(n)
+            if side:
+                row += f"  (on its {side} bound)"
             lines.append(row)
         return "\n".join(lines)
 
@@ -338,7 +347,7 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
         unidentifiable: str = "fix", callback: Callable | None = None,
         iterations_per_call: int = 5, theta0=None,
         checkpoint: Callable | None = None, resume: dict | None = None,
-        devices=None, chunk: int | None = None) -> FitResult:
+        devices=None, steady_start: bool = False, chunk: int | None = None) -> FitResult:
     """Fit coefficients of `aircraft` to flight data.
 
     **Arguments:**
@@ -355,6 +364,14 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
     - `dt`: simulation step, s (data are resampled to it; default: the data's step).
     - `segment_seconds`: multiple-shooting segment length (output error).
     - `weights`: noise level per channel (see :data:`DEFAULT_WEIGHTS`).
+    - `steady_start`: every flight begins in steady flight (a trimmed recording, such as
+      :func:`flightjax.jsbsim.record`'s, or a flight test's trim shot before its input):
+      the model's accelerations at each flight's first sample are residuals too, the
+      body-axis velocity's rate of change over ``weights["accel_b"]`` and the body rates'
+      over ``weights["omega_dot_b"]`` (six per flight, at the recorded state and controls:
+      :func:`flightjax._identification.problem.steady_residuals`). Output error sees a
+      trim that is off only through the slow drift it starts; this weighs the trim
+      itself (docs/identification.md, "Steady starts").
     - `tol`: relative tolerance of the convergence test (default ``1e-10`` in float64,
       ``1e-5`` in float32). The fit has converged when the loss and the step of the fitted
       parameters have stalled to it (Levenberg-Marquardt: the larger of the actual and the
@@ -417,7 +434,8 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
                          f"{unidentifiable!r}")
     undo_costly = unidentifiable == "fix-if-free"
     problem = make_problem(aircraft, data, fit, method=method, dt=dt,
-                           segment_seconds=segment_seconds, weights=weights)
+                           segment_seconds=segment_seconds, weights=weights,
+                           steady_start=steady_start)
     if devices is not None:
         problem = sharded(problem, devices)
     space = problem.space
@@ -526,6 +544,16 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
     if costly:
         message += ("; kept free, holding them at their prior cost the fit: "
                     + ", ".join(costly))
+    lo, hi = space.theta_bounds()
+    th = np.asarray(theta, dtype=float)
+    # the iteration projects onto the bounds (a clip: the bound itself, to rounding of the
+    # value's transform at most)
+    near = 1e-9 * (1.0 + np.abs(th))
+    at_bound = {space.names[i]: ("lower" if th[i] <= lo[i] + near[i] else "upper")
+                for i in range(n_par) if free[i] > 0
+                and (th[i] <= lo[i] + near[i] or th[i] >= hi[i] - near[i])}
+    if at_bound:
+        message += "; on a bound: " + ", ".join(f"{n} ({b})" for n, b in at_bound.items())
     free_idx = free > 0
     corr = np.full((n_par, n_par), np.nan)
     sub = cov[np.ix_(free_idx, free_idx)]
@@ -547,7 +575,8 @@ def fit(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
         warnings.warn(n, IdentifiabilityWarning, stacklevel=2)
     return FitResult(space.apply(theta), np.asarray(theta), list(space.names),
                      space.nominal_values, values, se_values, corr, ident,
-                     history, status, message, notes, fixed, costly)
+                     history, status, message, notes, fixed, costly,
+                     tuple(at_bound.items()))
 
 
 #: A hold at the prior is free when the refitted loss is within this fraction of the loss

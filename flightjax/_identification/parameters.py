@@ -311,8 +311,10 @@ class ParameterSpace:
     @functools.cached_property
     def nominal_values(self) -> np.ndarray:
         """``(p,)`` the representative values of the nominal aircraft (``theta = 0``),
-        computed once (:meth:`values` builds the aircraft)."""
-        return self.values(np.zeros(self.size))
+        computed once (:meth:`values` builds the aircraft), eagerly even when first asked
+        for inside a trace (the priors' residuals under ``jit``)."""
+        with jax.ensure_compile_time_eval():
+            return self.values(np.zeros(self.size))
 
     def values(self, theta) -> np.ndarray:
         """Representative coefficient value of each parameter, (p,) (see

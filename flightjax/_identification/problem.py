@@ -88,6 +88,9 @@ class Problem(NamedTuple):
     - `translation_columns(n_rows, dtype)`: the exact Jacobian ``(n_rows, 2)`` of one
       segment's residuals with respect to its horizontal position offsets ``local[:2]``
       (output error; see :func:`normal_equations`).
+    - `global_residuals(theta, steady)`: the residuals that depend on ``theta`` alone, the
+      last of `residuals`: :func:`steady_residuals` at the flights' first samples
+      (``arrays["steady"]``, or None: none) and the priors.
     - `sharding`: None, or the :class:`jax.sharding.Mesh` over whose ``"batch"`` axis
       :func:`fit` splits the segments.
     """
@@ -102,6 +105,7 @@ class Problem(NamedTuple):
     segment_residuals: Callable | None = None
     sharding: Any = None
     translation_columns: Callable | None = None
+    global_residuals: Callable | None = None
 
     def initial_locals(self):
         """Zero nuisance parameters, ``(n_segments, n_local)``."""
@@ -118,8 +122,10 @@ def _controls_at(arr) -> Controls:
 
 
 def _flight_arrays(flights, aircraft, dt, method, smooth_seconds=0.2):
+    """Each flight's arrays (resampled to `dt`; equation error: smoothed, with the measured
+    accelerations), each flight's first sample as recorded, and `dt`."""
     n_prop = aircraft.n_propellers
-    out = []
+    out, first = [], []
     for i, f in enumerate(flights):
         _require(f, ("p_w", "v_w", "q_wb", "omega_b"), "identification", i)
         ctrl = [c for c in _CONTROLS[:4] if getattr(f, c) is None]  # flaps may be absent
@@ -142,6 +148,7 @@ def _flight_arrays(flights, aircraft, dt, method, smooth_seconds=0.2):
         prop = (np.asarray(g.prop_omega) if n_prop else np.zeros((t.shape[0], 0)))
         arr = {"p_w": np.asarray(g.p_w), "v_w": np.asarray(g.v_w), "q_wb": np.asarray(g.q_wb),
                "omega_b": np.asarray(g.omega_b), "prop_omega": prop, "u": u}
+        first.append({k: v[0] for k, v in arr.items()})  # as recorded: not smoothed
         if method == "equation_error":
             dtt = float(np.mean(np.diff(t)))
             half = max(2, int(round(0.04 / dtt)))
@@ -163,23 +170,37 @@ def _flight_arrays(flights, aircraft, dt, method, smooth_seconds=0.2):
             arr["accel_b"], arr["omega_dot_b"] = acc[keep], wdot[keep]
         out.append(arr)
     n = min(a["p_w"].shape[0] for a in out)
-    return [{k: v[:n] for k, v in a.items()} for a in out], dt if dt is not None else float(
-        np.mean(np.diff(np.asarray(flights[0].t))))
+    return [{k: v[:n] for k, v in a.items()} for a in out], first, (
+        dt if dt is not None else float(np.mean(np.diff(np.asarray(flights[0].t)))))
 
 
 def make_problem(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
                  method: str = "output_error", dt: float | None = None,
-                 segment_seconds: float = 2.0, weights: dict | None = None) -> Problem:
-    """Build the least-squares problem of :func:`fit` (see there for the arguments)."""
+                 segment_seconds: float = 2.0, weights: dict | None = None,
+                 steady_start: bool = False) -> Problem:
+    """Build the least-squares problem of :func:`fit` (see there for the arguments).
+
+    `steady_start`: the data also hold each flight's first sample (``arrays["steady"]``,
+    each leaf ``(F, ...)``), at which :func:`steady_residuals` weigh the model's
+    accelerations."""
+    if not isinstance(steady_start, bool):
+        raise InputError(f"steady_start: must be True or False, got {steady_start!r}")
     if method not in ("output_error", "equation_error"):
         raise InputError(f"method: must be 'output_error' or 'equation_error', got {method!r}")
+    unknown = sorted(set(weights or {}) - set(DEFAULT_WEIGHTS))
+    if unknown:
+        raise InputError(f"weights.{unknown[0]}: not a channel; the weighted channels are "
+                         f"{', '.join(DEFAULT_WEIGHTS)}")
     w = {**DEFAULT_WEIGHTS, **(weights or {})}
     for k, v in w.items():
         if not (isinstance(v, int | float) and v > 0 and math.isfinite(v)):
             raise InputError(f"weights.{k}: must be a positive number, got {v!r}")
     flights = _flights(data)
-    arrays, dt = _flight_arrays(flights, aircraft, dt, method)
+    arrays, first, dt = _flight_arrays(flights, aircraft, dt, method)
     stacked = jax.tree.map(lambda *x: np.stack(x), *arrays)  # cut on the host
+    steady = ({"steady": {k: jnp.asarray(v) for k, v in
+                          jax.tree.map(lambda *x: np.stack(x), *first).items()}}
+              if steady_start else {})
     F, n = stacked["p_w"].shape[:2]
     sig = {k: float(v) for k, v in w.items()}
     L = max(1, int(round(segment_seconds / dt)))
@@ -196,7 +217,7 @@ def make_problem(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
                 _RESIDUAL_FUNCTIONS.popitem(last=False)
     else:
         _RESIDUAL_FUNCTIONS.move_to_end(key)
-    space, residuals, segment_residuals, translation_columns = made
+    space, residuals, segment_residuals, translation_columns, global_residuals = made
 
     if method == "output_error":
         S = (n - 1) // L
@@ -209,17 +230,19 @@ def make_problem(aircraft: Aircraft, data, fit: Sequence[str | Param], *,
             y = x[:, idx]
             return y.reshape((y.shape[0] * y.shape[1],) + y.shape[2:])  # works for 0 columns
 
-        arrays = {k: jnp.asarray(seg(v)) for k, v in stacked.items()}
+        arrays = {k: jnp.asarray(seg(v)) for k, v in stacked.items()} | steady
         n_local = 12 + aircraft.n_propellers
         n_seg = F * S
         locals0 = jnp.zeros((n_seg, n_local))
         n_res = int(jax.eval_shape(residuals, space.initial(), locals0, arrays).shape[0])
         return Problem(space, residuals, arrays, method, n_res, n_local, n_seg,
-                       segment_residuals, translation_columns=translation_columns)
-    arrays = {k: jnp.asarray(v) for k, v in stacked.items()}
+                       segment_residuals, translation_columns=translation_columns,
+                       global_residuals=global_residuals)
+    arrays = {k: jnp.asarray(v) for k, v in stacked.items()} | steady
     locals0 = jnp.zeros((0, 0))
     n_res = int(jax.eval_shape(residuals, space.initial(), locals0, arrays).shape[0])
-    return Problem(space, residuals, arrays, method, n_res)
+    return Problem(space, residuals, arrays, method, n_res,
+                   global_residuals=global_residuals)
 
 
 #: Residual functions of the models fitted recently (:func:`make_problem`), by
@@ -250,6 +273,14 @@ def _residual_functions(space: ParameterSpace, method, dt, L, sig):
     """``(space, residuals, segment_residuals, translation_columns)`` of
     :func:`make_problem` (the last two are None for equation error)."""
     n_prop = space.aircraft.n_propellers
+
+    def global_residuals(theta, steady):
+        """The residuals of `theta` alone: the accelerations at the first samples (`steady`;
+        none if None) and the priors."""
+        own = [] if steady is None else [steady_residuals(
+            space.apply(theta), steady, sig["accel_b"], sig["omega_dot_b"])]
+        return jnp.concatenate([*own, space.prior_residuals(theta)])
+
     if method == "output_error":
         # a host array: read at trace time by translation_columns
         init_sigma = np.asarray([sig["p_w"]] * 3 + [sig["v_w"]] * 3 + [2 * sig["q_wb"]] * 3
@@ -279,8 +310,9 @@ def _residual_functions(space: ParameterSpace, method, dt, L, sig):
             return jnp.concatenate([p.reshape(-1) for p in parts])
 
         def residuals(theta, local, arr):
-            r = jax.vmap(segment_residuals, in_axes=(None, 0, 0))(theta, local, arr)
-            return jnp.concatenate([r.reshape(-1), space.prior_residuals(theta)])
+            segments, steady = _split_steady(arr)
+            r = jax.vmap(segment_residuals, in_axes=(None, 0, 0))(theta, local, segments)
+            return jnp.concatenate([r.reshape(-1), global_residuals(theta, steady)])
 
         def translation_columns(n_rows: int, dtype):
             # the dynamics do not depend on the horizontal position (flat earth, uniform
@@ -293,10 +325,11 @@ def _residual_functions(space: ParameterSpace, method, dt, L, sig):
             J[k:k + 3 * L:3, 0] = J[k + 1:k + 3 * L:3, 1] = 1.0 / sig["p_w"]
             return jnp.asarray(J, dtype)
 
-        return space, residuals, segment_residuals, translation_columns
+        return space, residuals, segment_residuals, translation_columns, global_residuals
 
     def residuals(theta, local, arr):
         del local  # equation error has no nuisance parameters
+        arr, steady = _split_steady(arr)
         ac = space.apply(theta)
         mp = ac.mass_properties()
 
@@ -311,9 +344,40 @@ def _residual_functions(space: ParameterSpace, method, dt, L, sig):
         r = jax.vmap(jax.vmap(one))(arr["p_w"], arr["v_w"], arr["q_wb"], arr["omega_b"],
                                     arr["prop_omega"], arr["u"], arr["accel_b"],
                                     arr["omega_dot_b"])
-        return jnp.concatenate([r.reshape(-1), space.prior_residuals(theta)])
+        return jnp.concatenate([r.reshape(-1), global_residuals(theta, steady)])
 
-    return space, residuals, None, None
+    return space, residuals, None, None, global_residuals
+
+
+def _split_steady(arrays):
+    """``(the per-segment or per-sample data, the first samples or None)``."""
+    return {k: v for k, v in arrays.items() if k != "steady"}, arrays.get("steady")
+
+
+def steady_residuals(aircraft: Aircraft, samples, sigma_accel: float, sigma_omega_dot: float):
+    """The weighted accelerations of `aircraft` at states that were steady when recorded
+    (:func:`fit`'s ``steady_start``): the model's rate of change of the body-axis velocity
+    ``d v_b / dt = R^T dv_w/dt - omega_b x v_b`` (m/s^2; zero in straight flight and in a
+    steady turn alike) over `sigma_accel`, and of the body rates ``d omega_b / dt``
+    (rad/s^2) over `sigma_omega_dot`, at the recorded controls, in still air.
+
+    `samples`: a dict of ``p_w (F, 3), v_w (F, 3), q_wb (F, 4), omega_b (F, 3),
+    prop_omega (F, P), u (F, 5)`` (the controls in :data:`_CONTROLS` order).
+    **Returns** ``(6 F,)``: per sample ``d v_b / dt`` then ``d omega_b / dt``.
+    """
+    mp = aircraft.mass_properties()
+    n_prop = aircraft.n_propellers
+
+    def one(p, v, q, w, pw, u):
+        s = State(p, v, q, w, pw, jnp.zeros(n_prop, p.dtype))
+        d = state_derivative(aircraft, mp, s, _controls_at(u), jnp.zeros(3, p.dtype))
+        R = quat_to_matrix(q)
+        vdot_b = R.T @ d.v_w - jnp.cross(w, R.T @ v)
+        return jnp.concatenate([vdot_b / sigma_accel, d.omega_b / sigma_omega_dot])
+
+    r = jax.vmap(one)(samples["p_w"], samples["v_w"], samples["q_wb"], samples["omega_b"],
+                      samples["prop_omega"], samples["u"])
+    return r.reshape(-1)
 
 
 def normal_equations(problem: Problem, theta, local, arrays):
@@ -322,16 +386,17 @@ def normal_equations(problem: Problem, theta, local, arrays):
 
     **Returns** ``(r, Hgg (p, p), gg (p,), Hgl (S, p, k), Hll (S, k, k), gl (S, k))``.
     """
-    space = problem.space
     local, arrays = _constrain(problem.sharding, local, arrays)
-    prior_r = space.prior_residuals(theta)
-    prior_J = jax.jacfwd(space.prior_residuals)(theta)
     if problem.n_local == 0:
         r, J = residuals_and_jacobian(problem.residuals, theta, local, arrays)
         S = 0
         empty = jnp.zeros((S, theta.shape[0], 0)), jnp.zeros((S, 0, 0)), jnp.zeros((S, 0))
         return r, J.T @ J, J.T @ r, *empty
     seg, columns = problem.segment_residuals, problem.translation_columns
+    arrays, steady = _split_steady(arrays)
+    # the residuals of theta alone (the first samples' accelerations, the priors): their
+    # Jacobian by forward mode over theta
+    prior_r, prior_J = residuals_and_jacobian(problem.global_residuals, theta, steady)
 
     def one(loc, a):
         # forward mode over the global parameters and the nuisance offsets but the
@@ -393,6 +458,9 @@ def _constrain(mesh, local, arrays):
     from jax.sharding import PartitionSpec as P
 
     split = NamedSharding(mesh, P("batch"))
-    return jax.tree.map(lambda x: jax.lax.with_sharding_constraint(x, split), (local, arrays))
+    segments, steady = _split_steady(arrays)
+    local, segments = jax.tree.map(lambda x: jax.lax.with_sharding_constraint(x, split),
+                                   (local, segments))
+    return local, segments | ({} if steady is None else {"steady": steady})
 
 
