@@ -124,19 +124,22 @@ def test_fit_command_passes_weights_and_steady_starts(tmp_path, monkeypatch, cap
     path = tmp_path / "flight.csv"
     fj.write_csv(data, path)
     seen = {}
-    real_fit = fit_module.fit
 
-    def spy(*a, **kw):
+    class Called(Exception):
+        pass
+
+    def spy(*a, **kw):  # what the command asks of fj.fit (the fit itself: test_fit.py)
         seen.update(kw)
-        return real_fit(*a, **{**kw, "steps": 1})
+        raise Called
 
     monkeypatch.setattr(fit_module, "fit", spy)
-    assert main(["fit", C172, str(path), "--fit", "prop.J0", "--segment", "1",
-                 "--weight", "accel_b=0.01", "--weight", "omega_dot_b=0.02",
-                 "--steady-start"]) == 0
+    with pytest.raises(Called):
+        main(["fit", C172, str(path), "--fit", "prop.J0", "--segment", "1",
+              "--weight", "accel_b=0.01", "--weight", "omega_dot_b=0.02", "--steady-start"])
     assert seen["weights"] == {"accel_b": 0.01, "omega_dot_b": 0.02}
     assert seen["steady_start"] is True
     capsys.readouterr()
+    monkeypatch.undo()  # the real fit: its problem is built before anything is compiled
     for bad, message in (("accel_b", "--weight: expected CHANNEL=SIGMA, got 'accel_b'"),
                          ("accel=0.1", "weights.accel: not a channel")):
         assert main(["fit", C172, str(path), "--fit", "prop.J0", "--weight", bad]) == 2
