@@ -270,8 +270,8 @@ def _model_key(aircraft, fit, method, dt, L, sig):
 
 
 def _residual_functions(space: ParameterSpace, method, dt, L, sig):
-    """``(space, residuals, segment_residuals, translation_columns)`` of
-    :func:`make_problem` (the last two are None for equation error)."""
+    """``(space, residuals, segment_residuals, translation_columns, global_residuals)`` of
+    :func:`make_problem` (the third and fourth are None for equation error)."""
     n_prop = space.aircraft.n_propellers
 
     def global_residuals(theta, steady):
