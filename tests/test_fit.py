@@ -152,13 +152,20 @@ def test_normal_equations_take_the_horizontal_offsets_columns_exactly(c172, stal
     """normal_equations computes the Jacobian of the horizontal position offsets from the
     translation invariance of the dynamics, not by forward mode: the result must equal
     the full jacfwd's (float64 rounding of sums over ~10^3 products: 1e-9 of the largest
-    entry is far above it, and a wrong column would be off by its own size)."""
+    entry is far above it, and a wrong column would be off by its own size).
+
+    The problem has a steady start and a prior, the residuals of theta alone that the
+    normal equations add as a block of their own: their loss and gradient must also be
+    those of the full residual vector's ``value_and_grad`` (1e-12, 1e-9: sums of ~10^4
+    terms; a missing block is off by its own size)."""
     from flightjax._identification.problem import normal_equations
     from flightjax._solvers.levenberg_marquardt import residuals_and_jacobian
 
     ac, _ = c172
-    pb = make_problem(ac, stall_data.crop(0.0, 4.0), SELECT, weights=WEIGHTS,
-                      segment_seconds=1.0)
+    sel = [*SELECT[:3], Param("prop.J0", prior=(0.3, 0.05))]
+    pb = make_problem(ac, stall_data.crop(0.0, 4.0), sel,
+                      weights=WEIGHTS | {"accel_b": 0.01}, segment_seconds=1.0,
+                      steady_start=True)
     rng = np.random.default_rng(0)
     loc = jnp.asarray(0.01 * rng.normal(size=(pb.n_segments, pb.n_local)))  # m, m/s, rad
     theta = jnp.asarray(OFF) * 0.1
@@ -170,8 +177,9 @@ def test_normal_equations_take_the_horizontal_offsets_columns_exactly(c172, stal
                                                  argnums=(0, 1))
             return Jg.T @ Jg, Jg.T @ r, Jg.T @ Jl, Jl.T @ Jl, Jl.T @ r
 
-        Hgg, gg, Hgl, Hll, gl = jax.vmap(one)(lo, pb.arrays)
-        pr, pJ = residuals_and_jacobian(pb.space.prior_residuals, th)
+        segments = {k: v for k, v in pb.arrays.items() if k != "steady"}
+        Hgg, gg, Hgl, Hll, gl = jax.vmap(one)(lo, segments)
+        pr, pJ = residuals_and_jacobian(pb.global_residuals, th, pb.arrays["steady"])
         return Hgg.sum(0) + pJ.T @ pJ, gg.sum(0) + pJ.T @ pr, Hgl, Hll, gl
 
     want = jax.jit(full)(theta, loc)
@@ -179,6 +187,15 @@ def test_normal_equations_take_the_horizontal_offsets_columns_exactly(c172, stal
     for name, a, b in zip(("Hgg", "gg", "Hgl", "Hll", "gl"), got[1:], want, strict=True):
         a, b = np.asarray(a), np.asarray(b)
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-9 * np.max(np.abs(b)), err_msg=name)
+
+    def loss(th):
+        return 0.5 * jnp.sum(pb.residuals(th, loc, pb.arrays) ** 2)
+
+    value, grad = jax.jit(jax.value_and_grad(loss))(theta)
+    np.testing.assert_allclose(0.5 * np.sum(np.asarray(got[0]) ** 2), value, rtol=1e-12)
+    np.testing.assert_allclose(got[2], grad, rtol=1e-9, atol=1e-9 * np.max(np.abs(grad)))
+    steady_only = pb.global_residuals(theta, pb.arrays["steady"])
+    assert steady_only.shape == (6 + 1,) and float(jnp.sum(steady_only[:6] ** 2)) > 1.0
 
 
 @pytest.mark.slow
@@ -736,33 +753,8 @@ def test_steady_start_residuals_are_the_body_accelerations_at_each_first_sample(
         make_problem(ac, flights, SELECT, steady_start="first")
 
 
-def test_steady_start_enters_the_normal_equations(c172, stall_data):
-    """The output-error solver builds its normal equations by blocks (segments, then the
-    residuals of theta alone); with steady starts and a prior, the gradient and the loss
-    they give must be those of the full residual vector (float64 sums of ~10^4 terms:
-    1e-9 relative is far above rounding, a missing block is off by its own size)."""
-    from flightjax._identification.problem import normal_equations
-
-    ac, _ = c172
-    sel = [*SELECT[:3], Param("prop.J0", prior=(0.3, 0.05))]
-    pb = make_problem(ac, [stall_data.crop(0.0, 2.0), stall_data.crop(1.6, 3.6)], sel,
-                      weights=WEIGHTS | {"accel_b": 0.01}, segment_seconds=1.0,
-                      steady_start=True)
-    theta = jnp.asarray(OFF) * 0.1
-    loc = pb.initial_locals()
-    r, Hgg, gg, *_ = jax.jit(lambda th: normal_equations(pb, th, loc, pb.arrays))(theta)
-
-    def loss(th):
-        return 0.5 * jnp.sum(pb.residuals(th, loc, pb.arrays) ** 2)
-
-    value, grad = jax.jit(jax.value_and_grad(loss))(theta)
-    np.testing.assert_allclose(0.5 * np.sum(np.asarray(r) ** 2), value, rtol=1e-12)
-    np.testing.assert_allclose(gg, grad, rtol=1e-9, atol=1e-9 * np.max(np.abs(grad)))
-    steady_only = pb.global_residuals(theta, pb.arrays["steady"])
-    assert steady_only.shape == (6 * 2 + 1,) and float(jnp.sum(steady_only[:12] ** 2)) > 1.0
-
-
-@pytest.mark.slow  # the suite's time (a fit's compile); its parts: the two tests above
+@pytest.mark.slow  # the suite's time (a fit's compile); its parts: the residuals' test above
+# and test_normal_equations_take_the_horizontal_offsets_columns_exactly
 def test_steady_start_balances_the_fitted_model_at_the_recorded_trim(c172):
     """A model that cannot match the data (its fuselage has twice the truth's drag area, not
     fitted) is fitted by output error to a noise-free flight that starts at the truth's

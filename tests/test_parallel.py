@@ -422,7 +422,8 @@ _SHARDED = textwrap.dedent("""
     for k in ("CL", "CD", "Cm"):
         np.testing.assert_allclose(getattr(p4, k), getattr(p1, k), rtol=1e-12, atol=1e-14)
     # an output-error fit with its 3 segments split over 4 devices (uneven: padded by the
-    # partitioner), and a steady start, equals the single-device solver to rounding, and really is partitioned
+    # partitioner), and a steady start, equals the single-device solver to rounding, and
+    # really is partitioned
     import re
     from flightjax import manoeuvres as mn
     from flightjax._identification.fit import fit, lm_solve, make_problem
