@@ -656,7 +656,8 @@ def main() -> int:
         stages.append((name, len(selected), res, time.perf_counter() - t1, e_tr, e_ho,
                        list(held_at_prior)))
         results.append(res)
-        print(f"{name}: {res.message}; held out 20 s: {e_ho[0]}", file=sys.stderr)
+        print(f"{name}: {res.message}; held out 20 s: {e_ho[0]}\n{res.table()}",
+              file=sys.stderr)  # (the parameters after each group: a stopped run keeps them)
     t_fit = time.perf_counter() - t0
     after = {"train": errors(aircraft, train), "held": errors(aircraft, held)}
     suffix = "-".join((["quick"] if args.quick else []) + variant
