@@ -422,13 +422,13 @@ def cmd_fit(args) -> int:
     for e in args.weight:
         k, eq, v = e.partition("=")
         try:
+            if not eq:
+                raise ValueError(e)
             weights[k] = float(v)
         except ValueError:
-            weights[k] = None
-        if not eq or weights[k] is None:
             from ._validation import InputError
 
-            raise InputError(f"--weight: expected CHANNEL=SIGMA, got {e!r}")
+            raise InputError(f"--weight: expected CHANNEL=SIGMA, got {e!r}") from None
     start = time.perf_counter()
     total = args.steps or DEFAULT_STEPS[args.optimizer]
 

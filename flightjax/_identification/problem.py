@@ -396,7 +396,7 @@ def normal_equations(problem: Problem, theta, local, arrays):
     arrays, steady = _split_steady(arrays)
     # the residuals of theta alone (the first samples' accelerations, the priors): their
     # Jacobian by forward mode over theta
-    prior_r, prior_J = residuals_and_jacobian(problem.global_residuals, theta, steady)
+    global_r, global_J = residuals_and_jacobian(problem.global_residuals, theta, steady)
 
     def one(loc, a):
         # forward mode over the global parameters and the nuisance offsets but the
@@ -410,8 +410,8 @@ def normal_equations(problem: Problem, theta, local, arrays):
         return r, Jg.T @ Jg, Jg.T @ r, Jg.T @ Jl, Jl.T @ Jl, Jl.T @ r
 
     r, Hgg, gg, Hgl, Hll, gl = jax.vmap(one)(local, arrays)
-    r_all = jnp.concatenate([r.reshape(-1), prior_r])
-    return (r_all, Hgg.sum(0) + prior_J.T @ prior_J, gg.sum(0) + prior_J.T @ prior_r,
+    r_all = jnp.concatenate([r.reshape(-1), global_r])
+    return (r_all, Hgg.sum(0) + global_J.T @ global_J, gg.sum(0) + global_J.T @ global_r,
             Hgl, Hll, gl)
 
 
